@@ -1,0 +1,1 @@
+"""Sub-commands of the ``layeranim`` command line (one module each)."""

@@ -1,0 +1,3 @@
+//! Geometric kernels on single primitives and structured point sets.
+
+pub mod range_grid;

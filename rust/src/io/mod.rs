@@ -1,0 +1,1 @@
+//! Native file readers: OBJ only (meshes are big; every other format is Python's).

@@ -1,0 +1,1 @@
+//! Spatial indices over meshes.
