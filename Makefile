@@ -12,7 +12,7 @@ export PYO3_PYTHON := $(abspath $(PY))
 RUST_SRC := $(shell find rust/src -name '*.rs') Cargo.toml
 DEMO_OUT ?= layeranim-demo
 
-.PHONY: help venv develop demo test test-rust test-python lint fmt bench clean
+.PHONY: help venv develop demo test test-rust test-python lint fmt bench clean ci-deps
 
 help:  ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/' | expand -t 14
@@ -20,11 +20,16 @@ help:  ## list the targets
 $(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q "maturin>=1.8,<2" "numpy>=1.24" "pyserial>=3.5" "tqdm>=4.60" \
+	$(PY) -m pip install -q "maturin>=1.8,<2" "numpy>=1.24" "pyserial>=3.5" "tqdm>=4.60" "pillow>=10" \
 		"pytest>=8" "hypothesis>=6.100" "ruff>=0.6" "mypy>=1.11"
 	touch $@
 
 venv: $(VENV)/.installed  ## create .venv with the build and test tools
+
+ci-deps: venv  ## system packages for the browser tests (Debian chromium + driver) and selenium
+	apt-get update -qq
+	DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium chromium-driver >/dev/null
+	$(PY) -m pip install -q "selenium>=4.15"
 
 $(VENV)/.built: $(VENV)/.installed $(RUST_SRC) $(shell find python -name '*.py' -o -name '*.pyi')
 	$(VENV)/bin/maturin develop --release --quiet

@@ -16,6 +16,9 @@ from layeranim_rs import LayeranimError, __version__
 # Sub-command modules, in the order `layeranim --help` lists them.
 _COMMANDS = [
     "info",
+    "render",
+    "fit",
+    "view",
 ]
 
 

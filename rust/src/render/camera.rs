@@ -189,10 +189,25 @@ impl Camera {
         let eye = match projection {
             Projection::Orthographic => mid + dir * (2.0 * radius + 1.0),
             Projection::Perspective { fov_y_deg } => {
-                let t = (fov_y_deg.to_radians() * 0.5).tan();
-                // far enough that the bounding sphere fits the narrower field of view
-                let tmin = t.min(t * aspect);
-                mid + dir * (radius * m / tmin + radius)
+                // The nearest eye distance D from `mid` (along −forward) at which every
+                // box corner is inside the margin-shrunk frustum: a corner at lateral
+                // (x, y) and depth z beyond `mid` needs |x| ≤ tx (D + z), |y| ≤ ty (D + z).
+                let ty = (fov_y_deg.to_radians() * 0.5).tan() / m;
+                let tx = ty * aspect;
+                let mut dist: f64 = 0.0;
+                for i in 0..8 {
+                    let c = DVec3::new(
+                        if i & 1 == 0 { lo.x } else { hi.x },
+                        if i & 2 == 0 { lo.y } else { hi.y },
+                        if i & 4 == 0 { lo.z } else { hi.z },
+                    ) - mid;
+                    let (x, y, z) = (c.dot(probe.right), c.dot(probe.up), c.dot(probe.forward));
+                    dist = dist
+                        .max(x.abs() / tx - z)
+                        .max(y.abs() / ty - z)
+                        .max(1e-3 * radius - z);
+                }
+                mid + dir * dist
             }
         };
         Camera {
@@ -333,6 +348,7 @@ mod tests {
         )
         .unwrap();
         let f = c.focal(80);
+        let mut touches = false;
         for i in 0..8 {
             let p = DVec3::new(
                 if i & 1 == 0 { -1.0 } else { 1.0 },
@@ -340,7 +356,10 @@ mod tests {
                 if i & 4 == 0 { -1.0 } else { 1.0 },
             );
             let s = c.project(p, 120, 80, f);
-            assert!(s.visible && s.x >= 0.0 && s.x <= 120.0 && s.y >= 0.0 && s.y <= 80.0);
+            let e = 1e-9;
+            assert!(s.visible && s.x >= -e && s.x <= 120.0 + e && s.y >= -e && s.y <= 80.0 + e);
+            touches |= s.x < 1e-6 || s.x > 120.0 - 1e-6 || s.y < 1e-6 || s.y > 80.0 - 1e-6;
         }
+        assert!(touches, "with no margin the box fills the frame");
     }
 }

@@ -99,14 +99,15 @@ fn near_triangle_hides_far_one_in_either_order() {
                 texture: None,
                 overlay: None,
             };
-            let img = render(&scene, &unlit(front_camera(projection))).unwrap();
+            let cam = front_camera(projection);
+            let img = render(&scene, &unlit(cam)).unwrap();
             assert_eq!(px(&img, 50, 50), [0, 0, 255, 255], "centre: near (blue)");
-            // outside the near square but inside the far one
-            let far_only = if projection == Projection::Orthographic {
-                (30, 50)
-            } else {
-                (50 - 11, 50)
-            };
+            // a pixel inside the far square but outside the near one
+            let f = cam.focal(100);
+            let near_edge = cam.project(DVec3::new(-0.25, 0.0, 0.5), 100, 100, f).x;
+            let far_edge = cam.project(DVec3::new(-0.5, 0.0, -0.5), 100, 100, f).x;
+            assert!(near_edge - far_edge > 3.0, "{far_edge} .. {near_edge}");
+            let far_only = (((near_edge + far_edge) * 0.5) as usize, 50);
             assert_eq!(px(&img, far_only.0, far_only.1), [255, 0, 0, 255]);
         }
     }
