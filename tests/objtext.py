@@ -38,3 +38,20 @@ def read_obj(path: Path) -> TriMesh:
         uvs=np.asarray(vt, dtype=np.float32) if uv_ok else None,
         uv_faces=np.asarray(uvf, dtype=np.uint32) if uv_ok else None,
     )
+
+
+def read_ascii_ply(path: Path) -> TriMesh:
+    """x y z of each vertex and the triangles of an ASCII PLY (the Stanford bunny)."""
+    lines = Path(path).read_text().splitlines()
+    end = lines.index("end_header")
+    nv = nf = 0
+    for line in lines[:end]:
+        p = line.split()
+        if p[:2] == ["element", "vertex"]:
+            nv = int(p[2])
+        elif p[:2] == ["element", "face"]:
+            nf = int(p[2])
+    body = lines[end + 1 :]
+    v = np.array([[float(x) for x in s.split()[:3]] for s in body[:nv]], dtype=np.float32)
+    f = np.array([[int(x) for x in s.split()[1:4]] for s in body[nv : nv + nf]], dtype=np.uint32)
+    return TriMesh(v, f)

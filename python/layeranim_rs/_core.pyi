@@ -73,7 +73,6 @@ def triangulate_range_grid(
     max_edge_factor: float = 3.0,
     view: tuple[float, float, float] | list[float] = ...,
 ) -> tuple[U32, float, float]: ...
-
 def render(
     mesh: TriMesh,
     width: int = 512,

@@ -192,9 +192,7 @@ def segment_colors(control: TriMesh, vertex_segment: npt.ArrayLike) -> U8:
     attached to (``(n,)`` ints, −1 = none → black)."""
     lab = np.asarray(vertex_segment)
     if lab.shape != (control.n_vertices,):
-        raise ValueError(
-            f"vertex_segment must have shape ({control.n_vertices},); got {lab.shape}"
-        )
+        raise ValueError(f"vertex_segment must have shape ({control.n_vertices},); got {lab.shape}")
     return label_colors(face_labels_from_vertex_labels(control.faces, lab))
 
 
@@ -295,9 +293,7 @@ def render_image(
         kw["face_colors" if per == "face" else "vertex_colors"] = c
     if texture is not None and colors is None:
         tex = (
-            texture
-            if isinstance(texture, np.ndarray)
-            else load_texture(texture)  # type: ignore[arg-type]
+            texture if isinstance(texture, np.ndarray) else load_texture(texture)  # type: ignore[arg-type]
         )
         if mesh.uvs is not None:
             kw["texture"] = np.ascontiguousarray(tex, dtype=np.uint8)

@@ -121,7 +121,7 @@ def validate_motion(d: Any, where: str = "motion") -> SimpleMotion:
     if not isinstance(frames, list) or not frames:
         raise ValueError(f"{where}: frames must be a non-empty list")
     k = len(frames[0])
-    parents = d.get("parents", [-1] + list(range(k - 1)))
+    parents = d.get("parents", [-1, *list(range(k - 1))])
     names = d.get("names", [f"joint{i}" for i in range(k)])
     skel = validate_skeleton(
         {"names": names, "parents": parents, "positions": frames[0]}, f"{where} frame 0"

@@ -1,0 +1,55 @@
+"""``layeranim fit MESH [--control C] [--skeleton S.json] [-o OUT.json]``: place the
+skeleton by hand in front and side orthogonal views in the browser (SPEC §9)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from layeranim_rs.io import load_mesh
+
+
+def register(sub: Any) -> None:
+    p = sub.add_parser(
+        "fit",
+        help="place the skeleton by hand in two orthogonal views (local web page)",
+        description=(
+            "Serve a local web page (127.0.0.1 only, with a random token in the URL) "
+            "showing MESH (and the control model) from the front and the side, with the "
+            "skeleton's joints draggable and listed in hierarchy order; Save writes the "
+            "skeleton as JSON. Without --skeleton, a chain along the mesh's longest axis "
+            "is the starting point. Ctrl-C stops the server."
+        ),
+    )
+    p.add_argument("mesh", metavar="MESH", help="high-res mesh file")
+    p.add_argument("--control", metavar="C", help="control model mesh file")
+    p.add_argument("--skeleton", metavar="S.json", help="skeleton to start from (simple JSON)")
+    p.add_argument(
+        "-o",
+        "--output",
+        metavar="OUT.json",
+        help="where Save writes (default: the --skeleton file, else MESH.skeleton.json)",
+    )
+    p.add_argument("--port", type=int, default=0, help="port (default: a free one)")
+    p.add_argument("--size", default="480x480", help="WIDTHxHEIGHT of each view")
+    p.add_argument("--no-browser", action="store_true", help="print the URL only")
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from layeranim_rs.render import parse_size
+    from layeranim_rs.web.adapter import load_skeleton
+    from layeranim_rs.web.server import Session, initial_skeleton, serve
+
+    mesh = load_mesh(args.mesh)
+    layers = {"high-res": mesh}
+    if args.control:
+        layers["control"] = load_mesh(args.control)
+    skeleton = load_skeleton(args.skeleton) if args.skeleton else initial_skeleton(mesh)
+    out = Path(args.output or args.skeleton or Path(args.mesh).with_suffix(".skeleton.json"))
+    session = Session(
+        mode="fit", layers=layers, skeleton=skeleton, save_to=out, size=parse_size(args.size)
+    )
+    print(f"Save writes {out}")
+    return serve(session, port=args.port, open_browser=not args.no_browser)

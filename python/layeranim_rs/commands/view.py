@@ -1,0 +1,48 @@
+"""``layeranim view MESH --motion M.json [--control C]``: play an animation in the
+browser with the skeleton, the control model and the high-res model toggled."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from layeranim_rs.io import load_mesh
+
+
+def register(sub: Any) -> None:
+    p = sub.add_parser(
+        "view",
+        help="play an animation in a local web page (skeleton, control, high-res)",
+        description=(
+            "Serve a local web page (127.0.0.1 only, with a random token in the URL) that "
+            "plays the motion's joint positions over the meshes at the clip's frame rate, "
+            "with a scrubbable slider, play/pause, and toggles for the skeleton, the "
+            "control model and the high-res model. Ctrl-C stops the server."
+        ),
+    )
+    p.add_argument("mesh", metavar="MESH", help="high-res mesh file")
+    p.add_argument(
+        "--motion",
+        required=True,
+        metavar="M.json",
+        help='joint world positions per frame: {"fps", "names", "parents", "frames"}',
+    )
+    p.add_argument("--control", metavar="C", help="control model mesh file")
+    p.add_argument("--port", type=int, default=0, help="port (default: a free one)")
+    p.add_argument("--size", default="640x480", help="WIDTHxHEIGHT of the view")
+    p.add_argument("--no-browser", action="store_true", help="print the URL only")
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from layeranim_rs.render import parse_size
+    from layeranim_rs.web.adapter import load_motion
+    from layeranim_rs.web.server import Session, serve
+
+    layers = {"high-res": load_mesh(args.mesh)}
+    if args.control:
+        layers["control"] = load_mesh(args.control)
+    session = Session(
+        mode="view", layers=layers, motion=load_motion(args.motion), size=parse_size(args.size)
+    )
+    return serve(session, port=args.port, open_browser=not args.no_browser)

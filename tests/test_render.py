@@ -1,0 +1,225 @@
+"""Renders checked by content: pixels covered, depth order, texture lookup, the
+diagnostics' colours (paper fig. 9 on a bunny inside a cube), contact sheets, the
+``layeranim render`` command."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from objtext import read_ascii_ply, read_obj
+
+import layeranim_rs as la
+from layeranim_rs import render as R
+from layeranim_rs.commands import render as render_cmd
+from layeranim_rs.cli import main
+from tests.conftest import need
+
+CUBE = ([-1.0, -1.0, -1.0], [1.0, 1.0, 1.0])
+WHITE = (255, 255, 255, 255)
+
+
+def square(s: float, z: float) -> la.TriMesh:
+    v = np.array([[-s, -s, z], [s, -s, z], [s, s, z], [-s, s, z]], np.float32)
+    return la.TriMesh(v, np.array([[0, 1, 2], [0, 2, 3]], np.uint32))
+
+
+def sphere(n: int = 24) -> la.TriMesh:
+    th, ph = np.meshgrid(np.linspace(0, np.pi, n + 1), np.linspace(0, 2 * np.pi, 2 * n + 1)[:-1])
+    v = np.stack([np.sin(th) * np.cos(ph), np.cos(th), np.sin(th) * np.sin(ph)], -1)
+    v = v.transpose(1, 0, 2).reshape(-1, 3).astype(np.float32)
+    m = 2 * n
+    f = []
+    for i in range(n):
+        for j in range(m):
+            a, b = i * m + j, i * m + (j + 1) % m
+            f += [[a, b + m, a + m], [a, b, b + m]]
+    return la.TriMesh(v, np.array(f, np.uint32))
+
+
+def flat(mesh: la.TriMesh, **kw: object) -> np.ndarray:
+    args: dict[str, object] = dict(
+        view="front", size=(100, 100), bounds=CUBE, margin=0.0, supersample=1, background=WHITE
+    )
+    args.update(kw)
+    return R.render_image(mesh, **args)  # type: ignore[arg-type]
+
+
+def test_unit_square_covers_exactly_the_expected_pixels():
+    red = np.array([[255, 0, 0], [255, 0, 0]], np.uint8)
+    img = flat(square(0.5, 0.0), colors=red, per="face")
+    assert img.shape == (100, 100, 4) and img.dtype == np.uint8
+    covered = (img[..., :3] == [255, 0, 0]).all(-1)
+    expected = np.zeros((100, 100), bool)
+    expected[25:75, 25:75] = True  # 50 px per unit: x, y in [-0.5, 0.5] → pixels 25..74
+    assert (covered == expected).all()
+    assert (img[~expected] == WHITE).all()
+
+
+def test_views_see_the_expected_side():
+    # a square facing +x is seen edge-on from the front and fully from the side
+    v = np.array([[0.5, -0.5, -0.5], [0.5, -0.5, 0.5], [0.5, 0.5, 0.5], [0.5, 0.5, -0.5]], np.float32)
+    m = la.TriMesh(v, np.array([[0, 1, 2], [0, 2, 3]], np.uint32))
+    colors = np.full((2, 3), 9, np.uint8)
+    side = flat(m, view="side", colors=colors, per="face")
+    assert ((side[..., 0] == 9).sum()) == 50 * 50
+    front = flat(m, view="front", colors=colors, per="face")
+    assert (front[..., 0] == 9).sum() == 0
+
+
+def test_near_surface_hides_far_one():
+    far, near = square(0.5, -0.5), square(0.25, 0.5)
+    v = np.concatenate([near.vertices, far.vertices])
+    f = np.concatenate([near.faces, far.faces + 4]).astype(np.uint32)
+    both = la.TriMesh(v, f)
+    colors = np.array([[0, 0, 255]] * 2 + [[255, 0, 0]] * 2, np.uint8)
+    img = flat(both, colors=colors, per="face")
+    assert tuple(img[50, 50, :3]) == (0, 0, 255)
+    assert tuple(img[50, 30, :3]) == (255, 0, 0)
+
+
+def test_texture_lookup(tmp_path):
+    tex = np.zeros((2, 2, 4), np.uint8)
+    tex[..., 3] = 255
+    tex[0, 0, :3], tex[0, 1, :3] = (255, 0, 0), (0, 255, 0)  # top row: v = 1
+    tex[1, 0, :3], tex[1, 1, :3] = (0, 0, 255), (255, 255, 0)
+    R.save_png(tex, tmp_path / "t.png")
+    loaded = R.load_texture(tmp_path / "t.png")
+    assert (loaded == tex).all()
+    sq = square(0.5, 0.0)
+    uv = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], np.float32)
+    m = la.TriMesh(sq.vertices, sq.faces, uvs=uv, uv_faces=sq.faces)
+    img = flat(m, texture=tmp_path / "t.png", shading="unlit")
+    assert tuple(img[37, 37, :3]) == (255, 0, 0)
+    assert tuple(img[37, 62, :3]) == (0, 255, 0)
+    assert tuple(img[62, 37, :3]) == (0, 0, 255)
+    assert tuple(img[62, 62, :3]) == (255, 255, 0)
+
+
+def test_skeleton_overlay_drawn_on_top():
+    sk = {"names": ["a", "b"], "parents": [-1, 0], "positions": [[-0.9, 0, 0], [0.9, 0, 0]]}
+    img = flat(square(0.5, 0.0), skeleton=sk, line_color=(0, 200, 0, 255), point_radius=0)
+    assert tuple(img[50, 50, :3]) == (0, 200, 0)  # over the square
+    assert tuple(img[50, 10, :3]) == (0, 200, 0)  # beside it
+    assert tuple(img[20, 50, :3]) == (255, 255, 255)
+
+
+def test_label_colors_distinct_and_minus_one_black():
+    c = R.label_colors(np.arange(-1, 200))
+    assert c.shape == (201, 3) and c.dtype == np.uint8
+    assert tuple(c[0]) == (0, 0, 0)
+    assert len({tuple(x) for x in c[1:]}) == 200
+    assert (R.label_colors(np.array([7, 7])) == c[8]).all()
+    with pytest.raises(ValueError, match="integer"):
+        R.label_colors(np.array([0.5]))
+
+
+def test_scalar_colors_ramp():
+    c = R.scalar_colors(np.array([0.0, 0.5, 1.0, np.nan]))
+    assert tuple(c[0]) == (68, 1, 84) and tuple(c[2]) == (253, 231, 37)
+    assert tuple(c[3]) == (128, 128, 128)
+    assert c[1].tolist() == [33, 145, 140]
+
+
+def cube_triangle_labels(v: np.ndarray) -> np.ndarray:
+    """For each point, the triangle (0..11) of the box around the points that the ray
+    from the box centre through the point meets (a stand-in for the point-to-surface
+    mapping onto a 12-triangle cube control model)."""
+    lo, hi = v.min(0), v.max(0)
+    d = (v - (lo + hi) / 2) / ((hi - lo) / 2)
+    axis = np.abs(d).argmax(1)
+    sign = d[np.arange(len(d)), axis] > 0
+    face = axis * 2 + sign
+    a, b = (axis + 1) % 3, (axis + 2) % 3
+    upper = d[np.arange(len(d)), a] > d[np.arange(len(d)), b]  # which half of the face
+    return (face * 2 + upper).astype(np.int64)
+
+
+def test_fig9_bunny_on_a_cube_shows_twelve_colours(shared_data):
+    bunny = read_ascii_ply(need(shared_data / "bunny_reference" / "bun_zipper_res2.ply"))
+    labels = cube_triangle_labels(np.asarray(bunny.vertices, np.float64))
+    assert set(labels.tolist()) == set(range(12))
+    colors = R.control_triangle_colors(bunny, labels)
+    palette = {tuple(x) for x in R.label_colors(np.arange(12))}
+    seen: set[tuple[int, ...]] = set()
+    for view in ("front", "back", "left", "right", "top", "bottom"):
+        img = R.render_image(bunny, view=view, size=(160, 160), colors=colors, supersample=1)
+        px = {tuple(p) for p in img[..., :3].reshape(-1, 3)} - {R.BACKGROUND[:3]}
+        assert px <= palette, "an unlit label picture holds only label colours"
+        seen |= px
+    assert len(seen) == 12
+
+
+def test_contact_sheet_layout_and_labels():
+    frames = [np.full((30, 40, 4), 10 * i, np.uint8) for i in range(5)]
+    for f in frames:
+        f[..., 3] = 255
+    sheet = R.contact_sheet(frames, labels=[f"f{i}" for i in range(5)], columns=3, pad=6)
+    assert sheet.shape == (6 + 2 * (30 + 18 + 6), 6 + 3 * (40 + 6), 4)
+    assert (sheet[6:36, 6:46, :3] == 0).all()  # frame 0 in place
+    assert (sheet[6:36, 52:92, :3] == 10).all()  # frame 1 beside it
+    label_row = sheet[36:54, 6:46, :3]
+    assert (label_row < 128).any(), "the label is drawn"
+    with pytest.raises(ValueError, match="frame 1"):
+        R.contact_sheet([frames[0], np.zeros((3, 3, 4), np.uint8)])
+
+
+def test_render_frames_uses_one_camera_for_all_frames():
+    m = square(0.5, 0.0)
+    shifted = [m.vertices + np.float32([dx, 0, 0]) for dx in (0.0, 1.0)]
+    sheet = R.render_frames(
+        m, vertex_frames=shifted, size=(80, 40), columns=2, shading="unlit", base_color=(9, 9, 9)
+    )
+    left = sheet[6:46, 6:86, 0] == 9
+    right = sheet[6:46, 92:172, 0] == 9
+    cols_l, cols_r = np.nonzero(left.any(0))[0], np.nonzero(right.any(0))[0]
+    assert cols_r.min() > cols_l.min() + 10, "the moved frame is drawn further right"
+    assert left.sum() == right.sum()
+
+
+def test_spot_textured_render(shared_data):
+    spot = read_obj(need(shared_data / "spot" / "spot_triangulated.obj"))
+    tex = shared_data / "spot" / "spot_texture.png"
+    img = R.render_image(spot, view=(-145, 18), size=(200, 150), texture=tex)
+    body = img[..., :3][(img[..., :3] != R.BACKGROUND[:3]).any(-1)]
+    assert len(body) > 0.1 * 200 * 150
+    # the texture's black patches and pink muzzle appear
+    assert ((body.max(1) < 80)).sum() > 100
+    assert ((body[:, 0] > 180) & (body[:, 2] < 150)).sum() > 20
+
+
+def test_bad_arguments_raise():
+    m = square(0.5, 0.0)
+    with pytest.raises(la.InvalidInputError, match="unknown view"):
+        R.render_image(m, view="diagonal")
+    with pytest.raises(ValueError, match="rows"):
+        R.render_image(m, colors=np.zeros((3, 3), np.uint8))
+    with pytest.raises(la.InvalidInputError, match="supersample"):
+        R.render_image(m, supersample=0)
+    with pytest.raises(ValueError, match="WIDTHxHEIGHT"):
+        R.parse_size("big")
+
+
+def test_cli_render_views_and_motion_sheet(tmp_path, monkeypatch, capsys):
+    m = sphere()
+    monkeypatch.setattr(render_cmd, "load_mesh", lambda p: m)
+    out = tmp_path / "s.png"
+    assert main(["render", "x.ply", "--view", "front,side,top", "--size", "64x48", "-o", str(out)]) == 0
+    from PIL import Image
+
+    with Image.open(out) as im:
+        assert im.size == (6 + 3 * 70, 6 + 48 + 18 + 6)
+    motion = {
+        "fps": 10,
+        "parents": [-1, 0],
+        "frames": [[[0, -1, 0], [0, y, 0]] for y in (0.0, 0.5, 1.0, 1.5)],
+    }
+    mp = tmp_path / "m.json"
+    mp.write_text(__import__("json").dumps(motion))
+    out2 = tmp_path / "m.png"
+    argv = ["render", "x.ply", "--motion", str(mp), "--frames", "0:4:2", "-o", str(out2)]
+    assert main([*argv, "--size", "50x40", "--color-by", "normal"]) == 0
+    with Image.open(out2) as im:
+        assert im.size == (6 + 2 * 56, 6 + 40 + 18 + 6)
+    assert "2 frames" in capsys.readouterr().out
+    assert main(["render", "x.ply", "--color-by", "attribute", "nope", "-o", str(out)]) == 1
+    assert "no vertex attribute" in capsys.readouterr().err
