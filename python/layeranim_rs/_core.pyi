@@ -83,6 +83,7 @@ def render(
     bounds: tuple[Any, Any] | None = None,
     margin: float = 0.05,
     vertices: npt.NDArray[Any] | None = None,
+    normals: npt.NDArray[Any] | None = None,
     background: tuple[int, int, int, int] = (255, 255, 255, 255),
     shading: str = "smooth",
     base_color: tuple[int, int, int] = (196, 200, 210),

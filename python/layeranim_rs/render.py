@@ -417,6 +417,8 @@ def render_frames(
         boxes += [np.asarray(j, dtype=np.float64).reshape(-1, 3) for j in joint_frames]
     allp = np.concatenate(boxes)
     bounds = (allp.min(axis=0).tolist(), allp.max(axis=0).tolist())
+    if vertex_frames is None and "normals" not in options:
+        options["normals"] = mesh.vertex_normals()  # the same for every frame
     out = []
     for i in range(n):
         out.append(

@@ -142,10 +142,12 @@ fn bounds_of(
 /// looks along `view` (a name or (azimuth, elevation) degrees) and frames `bounds`
 /// ((lo, hi), default: the mesh's box). Colours: `face_colors (m,3|4)` or
 /// `vertex_colors (n,3|4)` uint8, else `texture (h,w,4)` uint8 with the mesh's UVs,
-/// else `base_color`. Overlay: `points (k,3)` and `segments (s,2)`.
+/// else `base_color`. Overlay: `points (k,3)` and `segments (s,2)`. `normals (n,3)`:
+/// unit vertex normals for smooth shading (computed when not given).
 #[pyfunction]
 #[pyo3(signature = (mesh, width=512, height=512, view=None, projection="orthographic",
-    fov=35.0, bounds=None, margin=0.05, vertices=None, background=(255, 255, 255, 255),
+    fov=35.0, bounds=None, margin=0.05, vertices=None, normals=None,
+    background=(255, 255, 255, 255),
     shading="smooth", base_color=(196, 200, 210), vertex_colors=None, face_colors=None,
     texture=None, points=None, segments=None, line_color=(30, 30, 30, 255),
     point_color=(255, 170, 0, 255), line_width=2.5, point_radius=4.5, overlay_on_top=true,
@@ -161,6 +163,7 @@ pub fn render<'py>(
     bounds: Option<([f32; 3], [f32; 3])>,
     margin: f64,
     vertices: Option<&Bound<'py, PyAny>>,
+    normals: Option<&Bound<'py, PyAny>>,
     background: (u8, u8, u8, u8),
     shading: &str,
     base_color: (u8, u8, u8),
@@ -194,6 +197,7 @@ pub fn render<'py>(
         }
         None => None,
     };
+    let normals = normals.map(|n| float_rows::<3>(n, "normals")).transpose()?;
     let (lo, hi) = bounds_of(bounds, verts.as_deref().unwrap_or(m.vertices()))?;
     let default_view = pyo3::types::PyString::new(py, "front").into_any();
     let cam = camera_for(
@@ -251,7 +255,7 @@ pub fn render<'py>(
         let scene = Scene {
             vertices: verts.as_deref().unwrap_or(m.vertices()),
             faces: m.faces(),
-            normals: None,
+            normals: normals.as_deref(),
             uvs: m.uvs().zip(m.uv_faces()),
             colors: &colors,
             texture: tex.as_ref(),

@@ -266,18 +266,7 @@ pub fn render(scene: &Scene<'_>, options: &RenderOptions) -> Result<Image> {
         .par_iter()
         .map(|&p| cam.project(dv(p), w, h, focal))
         .collect();
-    let tris: Vec<[ScreenPoint; 3]> = scene
-        .faces
-        .par_iter()
-        .map(|f| {
-            [
-                screen[f[0] as usize],
-                screen[f[1] as usize],
-                screen[f[2] as usize],
-            ]
-        })
-        .collect();
-    let vis = raster::rasterize(&tris, w, h);
+    let vis = raster::rasterize(&screen, scene.faces, w, h);
 
     let computed;
     let normals: &[[f32; 3]] = match (options.shading, scene.normals) {
@@ -299,7 +288,7 @@ pub fn render(scene: &Scene<'_>, options: &RenderOptions) -> Result<Image> {
     let shader = Shader {
         scene,
         options,
-        tris: &tris,
+        screen: &screen,
         normals,
         face_n: &face_n,
         light,
@@ -328,7 +317,7 @@ pub fn render(scene: &Scene<'_>, options: &RenderOptions) -> Result<Image> {
 struct Shader<'a> {
     scene: &'a Scene<'a>,
     options: &'a RenderOptions,
-    tris: &'a [[ScreenPoint; 3]],
+    screen: &'a [ScreenPoint],
     normals: &'a [[f32; 3]],
     face_n: &'a [[f32; 3]],
     light: DVec3,
@@ -345,8 +334,8 @@ fn rgb(c: [u8; 3]) -> [f64; 3] {
 
 impl Shader<'_> {
     fn shade(&self, t: usize, px: f64, py: f64) -> [f32; 3] {
-        let s = &self.tris[t];
         let f = self.scene.faces[t];
+        let s = &raster::corners(self.screen, f);
         // perspective-correct barycentrics
         let b = raster::barycentric(s, px, py).unwrap_or([1.0 / 3.0; 3]);
         let q = [b[0] * s[0].inv_w, b[1] * s[1].inv_w, b[2] * s[2].inv_w];

@@ -61,18 +61,39 @@ fn top_left(ax: f64, ay: f64, bx: f64, by: f64) -> bool {
     (ay == by && bx > ax) || by < ay
 }
 
-/// Rasterise `tris` (screen-space corners per triangle) into a `width × height`
-/// visibility buffer. Triangles with a corner behind the eye are skipped.
-pub fn rasterize(tris: &[[ScreenPoint; 3]], width: usize, height: usize) -> VisBuffer {
+/// The screen corners of face `f`.
+#[inline]
+pub fn corners(screen: &[ScreenPoint], f: [u32; 3]) -> [ScreenPoint; 3] {
+    [
+        screen[f[0] as usize],
+        screen[f[1] as usize],
+        screen[f[2] as usize],
+    ]
+}
+
+/// Rasterise the triangles `faces` (indices into the projected vertices `screen`)
+/// into a `width × height` visibility buffer. Triangles with a corner behind the eye
+/// are skipped. Indices must be in range (checked by the caller).
+pub fn rasterize(
+    screen: &[ScreenPoint],
+    faces: &[[u32; 3]],
+    width: usize,
+    height: usize,
+) -> VisBuffer {
     let n_bands = height.div_ceil(BAND_ROWS).max(1);
     // Bin: triangle ids per band, in increasing order.
-    let boxes: Vec<Option<(usize, usize, usize, usize)>> = tris
+    let boxes: Vec<[u32; 4]> = faces
         .par_iter()
-        .map(|t| screen_box(t, width, height))
+        .map(|&f| {
+            screen_box(&corners(screen, f), width, height)
+                .map(|(a, b, c, d)| [a as u32, b as u32, c as u32, d as u32])
+                .unwrap_or([0; 4])
+        })
         .collect();
     let mut bins: Vec<Vec<u32>> = vec![Vec::new(); n_bands];
     for (i, b) in boxes.iter().enumerate() {
-        if let Some((_, _, y0, y1)) = b {
+        let (y0, y1) = (b[2] as usize, b[3] as usize);
+        if y1 > y0 {
             for band in (y0 / BAND_ROWS)..=((y1 - 1) / BAND_ROWS) {
                 bins[band].push(i as u32);
             }
@@ -89,10 +110,10 @@ pub fn rasterize(tris: &[[ScreenPoint; 3]], width: usize, height: usize) -> VisB
             let row0 = band * BAND_ROWS;
             let rows = dband.len() / width.max(1);
             for &t in bin {
-                let (x0, x1, y0, y1) = boxes[t as usize].expect("binned triangles have a box");
+                let [x0, x1, y0, y1] = boxes[t as usize].map(|v| v as usize);
                 let (y0, y1) = (y0.max(row0), y1.min(row0 + rows));
                 raster_one(
-                    &tris[t as usize],
+                    &corners(screen, faces[t as usize]),
                     t,
                     x0,
                     x1,
@@ -228,7 +249,7 @@ mod tests {
         let mut count = vec![0u32; 40 * 30];
         for k in 0..7 {
             let t = [c, ring[k], ring[(k + 1) % 7]];
-            let vb = rasterize(&[t], 40, 30);
+            let vb = rasterize(&t, &[[0, 1, 2]], 40, 30);
             for (i, &id) in vb.id.iter().enumerate() {
                 if id != NONE {
                     count[i] += 1;
@@ -244,9 +265,10 @@ mod tests {
     fn nearer_triangle_wins_and_ties_go_to_lower_id() {
         let far = [sp(0.0, 0.0, 5.0), sp(10.0, 0.0, 5.0), sp(0.0, 10.0, 5.0)];
         let near = [sp(0.0, 0.0, 1.0), sp(10.0, 0.0, 1.0), sp(0.0, 10.0, 1.0)];
-        let vb = rasterize(&[far, near], 10, 10);
+        let pts: Vec<ScreenPoint> = far.into_iter().chain(near).collect();
+        let vb = rasterize(&pts, &[[0, 1, 2], [3, 4, 5]], 10, 10);
         assert_eq!(vb.id[0], 1);
-        let vb = rasterize(&[near, near], 10, 10);
+        let vb = rasterize(&pts, &[[3, 4, 5], [3, 4, 5]], 10, 10);
         assert_eq!(vb.id[0], 0);
     }
 }

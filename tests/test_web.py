@@ -1,0 +1,357 @@
+"""The local web server and pages: the server refuses requests without the token,
+from other host names, or outside the served data; the pages, driven in a real
+headless Chromium (Debian's chromium + chromium-driver, through Selenium), move a
+dragged joint by the dragged amount in the view's plane, save it, and play frames,
+with no console errors."""
+
+from __future__ import annotations
+
+import http.client
+import json
+import shutil
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+import layeranim_rs as la
+from layeranim_rs.web.adapter import load_skeleton, validate_motion
+from layeranim_rs.web.server import Session, initial_skeleton, start
+
+
+def box_mesh(lo: float = -1.0, hi: float = 1.0) -> la.TriMesh:
+    c = np.array([[x, y, z] for x in (lo, hi) for y in (lo, hi) for z in (lo, hi)], np.float32)
+    f = [
+        [0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
+        [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3],
+    ]  # fmt: skip
+    return la.TriMesh(c, np.array(f, np.uint32))
+
+
+SKELETON = {
+    "names": ["hips", "spine", "head", "arm"],
+    "parents": [-1, 0, 1, 1],
+    "positions": [[0.0, -0.5, 0.0], [0.0, 0.1, 0.1], [0.0, 0.7, 0.0], [0.6, 0.3, -0.2]],
+}
+
+
+def motion(n: int = 40, fps: float = 20.0) -> dict[str, Any]:
+    frames = []
+    for i in range(n):
+        a = i / n * 2 * np.pi
+        p = [list(map(float, q)) for q in SKELETON["positions"]]
+        p[3] = [0.6 * np.cos(a), 0.3 + 0.4 * np.sin(a), -0.2]
+        frames.append(p)
+    return validate_motion({"fps": fps, **{k: SKELETON[k] for k in ("names", "parents")}, "frames": frames})
+
+
+@pytest.fixture
+def fit_server(tmp_path: Path) -> Iterator[Any]:
+    s = Session(
+        mode="fit",
+        layers={"high-res": box_mesh(), "control": box_mesh(-1.1, 1.1)},
+        skeleton=SKELETON,
+        save_to=tmp_path / "out.json",
+        size=(320, 320),
+    )
+    with start(s) as r:
+        yield r
+
+
+def raw(r: Any, path: str, method: str = "GET", body: bytes | None = None, host: str | None = None):
+    c = http.client.HTTPConnection("127.0.0.1", r.port, timeout=10)
+    c.putrequest(method, path, skip_host=True, skip_accept_encoding=True)
+    c.putheader("Host", host or f"127.0.0.1:{r.port}")
+    if body is not None:
+        c.putheader("Content-Type", "application/json")
+        c.putheader("Content-Length", str(len(body)))
+    c.endheaders()
+    if body is not None:
+        c.send(body)
+    resp = c.getresponse()
+    data = resp.read()
+    c.close()
+    return resp.status, data
+
+
+# ------------------------------------------------------------- server, no browser
+
+
+def test_server_binds_loopback_and_serves_with_token(fit_server):
+    assert fit_server.url.startswith("http://127.0.0.1:")
+    t = fit_server.token
+    assert len(t) >= 20
+    status, page = raw(fit_server, f"/t/{t}/fit.html")
+    assert status == 200 and b"layeranim fit" in page
+    status, scene = raw(fit_server, f"/t/{t}/api/scene")
+    sc = json.loads(scene)
+    assert status == 200 and sc["mode"] == "fit" and set(sc["views"]) == {"front", "side"}
+    status, png = raw(fit_server, f"/t/{t}/api/image/control/side.png")
+    assert status == 200 and png[:8] == b"\x89PNG\r\n\x1a\n"
+    status, mesh = raw(fit_server, f"/t/{t}/api/mesh/high-res")
+    assert status == 200 and len(json.loads(mesh)["faces"]) == 36
+
+
+@pytest.mark.parametrize(
+    "path",
+    [
+        "/",
+        "/fit.html",
+        "/t/",
+        "/t/wrong/fit.html",
+        "/t/{t}x/api/scene",
+        "/t//api/scene",
+        "/static/fit.js",
+        "/api/scene",
+    ],
+)
+def test_requests_without_the_token_are_refused(fit_server, path):
+    status, _ = raw(fit_server, path.format(t=fit_server.token))
+    assert status == 403
+
+
+@pytest.mark.parametrize(
+    "rest",
+    [
+        "../fit.html",
+        "static/../server.py",
+        "static/../../io/atomic.py",
+        "static/%2e%2e/server.py",
+        "static/..%2fserver.py",
+        "static/server.py",
+        "static/adapter.py",
+        "static//etc/passwd",
+        "static/",
+        "api/mesh/../../../etc/passwd",
+        "api/mesh/%2e%2e",
+        "api/image/high-res/../../x.png",
+        "api/image/high-res/top.png",
+        "api/image/nope/front.png",
+        "view.html",
+        "etc/passwd",
+        "//etc/passwd",
+    ],
+)
+def test_requests_outside_the_served_data_are_refused(fit_server, rest):
+    status, body = raw(fit_server, f"/t/{fit_server.token}/{rest}")
+    assert status == 404, body
+    assert b"root:" not in body and b"import" not in body
+
+
+def test_other_host_names_are_refused(fit_server):
+    status, _ = raw(fit_server, f"/t/{fit_server.token}/api/scene", host="evil.example:80")
+    assert status == 403
+
+
+def test_post_saves_a_valid_skeleton_only(fit_server):
+    t = fit_server.token
+    out = fit_server.session.save_to
+    bad = dict(SKELETON, parents=[-1, 0, 5, 1])
+    status, msg = raw(fit_server, f"/t/{t}/api/skeleton", "POST", json.dumps(bad).encode())
+    assert status == 400 and b"parents[2]" in msg and not out.exists()
+    status, _ = raw(fit_server, f"/t/{t}/api/skeleton", "POST", b"{not json")
+    assert status == 400 and not out.exists()
+    status, _ = raw(fit_server, f"/t/{t}/api/elsewhere", "POST", b"{}")
+    assert status == 404
+    status, _ = raw(fit_server, "/t/bad/api/skeleton", "POST", json.dumps(SKELETON).encode())
+    assert status == 403 and not out.exists()
+    good = dict(SKELETON, positions=[[0.0, 0.0, 0.0]] * 4)
+    status, msg = raw(fit_server, f"/t/{t}/api/skeleton", "POST", json.dumps(good).encode())
+    assert status == 200 and json.loads(msg)["saved"] == str(out)
+    assert load_skeleton(out)["positions"] == good["positions"]
+
+
+def test_animated_layer_images_follow_the_frame():
+    m = box_mesh()
+    mo = motion(4)
+    s = Session(
+        mode="view",
+        layers={"high-res": m},
+        motion=mo,
+        animate={"high-res": lambda i: m.vertices + np.float32([0.5 * i, 0, 0])},
+        size=(64, 64),
+    )
+    with start(s) as r:
+        p = f"/t/{r.token}/api/image/high-res/front.png"
+        a, b = raw(r, p + "?frame=0")[1], raw(r, p + "?frame=3")[1]
+        assert a != b
+        assert raw(r, p + "?frame=9")[0] == 400
+
+
+def test_initial_skeleton_runs_along_the_longest_axis():
+    m = la.TriMesh(
+        np.array([[0, 0, 0], [4, 0, 0], [0, 1, 0], [0, 0, 1]], np.float32),
+        np.array([[0, 1, 2], [0, 1, 3]], np.uint32),
+    )
+    sk = initial_skeleton(m, joints=3)
+    xs = [p[0] for p in sk["positions"]]
+    assert xs == sorted(xs) and xs[0] > 0 and xs[-1] < 4
+    assert sk["parents"] == [-1, 0, 1]
+
+
+# ------------------------------------------------------------- in a real browser
+
+
+def _chromium() -> tuple[str, str]:
+    browser = shutil.which("chromium") or shutil.which("chromium-browser")
+    driver = shutil.which("chromedriver")
+    if not browser or not driver:
+        pytest.skip(
+            "browser tests need Debian's chromium and chromium-driver "
+            "(apt-get install chromium chromium-driver; `make ci-deps`)"
+        )
+    try:
+        import selenium  # noqa: F401
+    except ImportError:
+        pytest.skip("browser tests need selenium (pip install selenium; `make ci-deps`)")
+    return browser, driver
+
+
+@pytest.fixture(scope="module")
+def browser() -> Iterator[Any]:
+    binary, driver_path = _chromium()
+    from selenium import webdriver
+    from selenium.webdriver.chrome.service import Service
+
+    opts = webdriver.ChromeOptions()
+    for a in ("--headless=new", "--no-sandbox", "--disable-gpu", "--window-size=1400,900"):
+        opts.add_argument(a)
+    opts.add_argument("--disable-dev-shm-usage")
+    opts.binary_location = binary
+    opts.set_capability("goog:loggingPrefs", {"browser": "ALL"})
+    d = webdriver.Chrome(options=opts, service=Service(driver_path))
+    try:
+        yield d
+    finally:
+        d.quit()
+
+
+def wait_for(d: Any, script: str, timeout: float = 20.0) -> Any:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        v = d.execute_script(script)
+        if v:
+            return v
+        time.sleep(0.05)
+    raise AssertionError(f"timed out waiting for: {script}")
+
+
+def console_errors(d: Any) -> list[dict[str, Any]]:
+    return [e for e in d.get_log("browser") if e["level"] in ("SEVERE", "ERROR")]
+
+
+def joint_pixel(cam: dict[str, Any], p: list[float]) -> tuple[float, float]:
+    q = np.asarray(p) - np.asarray(cam["eye"])
+    return (
+        cam["width"] / 2 + cam["focal"] * float(q @ np.asarray(cam["right"])),
+        cam["height"] / 2 - cam["focal"] * float(q @ np.asarray(cam["up"])),
+    )
+
+
+def drag(d: Any, canvas_id: str, start: tuple[float, float], by: tuple[int, int]) -> None:
+    from selenium.webdriver.common.action_chains import ActionChains
+    from selenium.webdriver.common.by import By
+
+    el = d.find_element(By.ID, canvas_id)
+    w, h = el.size["width"], el.size["height"]
+    # offsets are from the element's centre (W3C actions)
+    ox, oy = round(start[0] - w / 2), round(start[1] - h / 2)
+    (
+        ActionChains(d, duration=50)
+        .move_to_element_with_offset(el, ox, oy)
+        .click_and_hold()
+        .move_by_offset(by[0] // 2, by[1] // 2)
+        .move_by_offset(by[0] - by[0] // 2, by[1] - by[1] // 2)
+        .release()
+        .perform()
+    )
+
+
+def test_fit_page_drag_in_front_view_moves_joint_in_its_plane(browser, fit_server):
+    d = browser
+    d.get(fit_server.url)
+    wait_for(d, "return window.LA_STATE && window.LA_STATE.ready")
+    scene = d.execute_script("return window.LA_STATE.scene")
+    front = scene["views"]["front"]
+    j = 3  # "arm": not hidden under another joint in the front view
+    dx, dy = 37, -23
+    drag(d, "view-front", joint_pixel(front, SKELETON["positions"][j]), (dx, dy))
+    wait_for(d, "return window.LA_STATE.dirty")
+    d.find_element("id", "save").click()
+    wait_for(d, "return window.LA_STATE.saves === 1")
+    saved = load_skeleton(fit_server.session.save_to)
+    moved = np.asarray(saved["positions"][j]) - np.asarray(SKELETON["positions"][j])
+    f = front["focal"]
+    # front view: right = +x, up = +y, depth (z) unchanged
+    np.testing.assert_allclose(moved, [dx / f, -dy / f, 0.0], atol=1e-9)
+    others = [i for i in range(4) if i != j]
+    for i in others:
+        assert saved["positions"][i] == SKELETON["positions"][i]
+    assert saved["names"] == SKELETON["names"] and saved["parents"] == SKELETON["parents"]
+    # hierarchy-ordered list, indented by depth
+    items = d.execute_script(
+        "return [...document.querySelectorAll('#joint-list li')].map(li => li.textContent)"
+    )
+    assert [s.split()[0] for s in items] == SKELETON["names"]
+    assert items[2].startswith("    head")
+    assert console_errors(d) == []
+
+
+def test_fit_page_drag_in_side_view_keeps_x(browser, fit_server):
+    d = browser
+    d.get(fit_server.url)
+    wait_for(d, "return window.LA_STATE && window.LA_STATE.ready")
+    side = d.execute_script("return window.LA_STATE.scene.views.side")
+    drag(d, "view-side", joint_pixel(side, SKELETON["positions"][2]), (-30, 18))
+    wait_for(d, "return window.LA_STATE.dirty")
+    sk = d.execute_script("return window.LA_STATE.skeleton")
+    moved = np.asarray(sk["positions"][2]) - np.asarray(SKELETON["positions"][2])
+    f = side["focal"]
+    # side view: right = −z, up = +y
+    np.testing.assert_allclose(moved, [0.0, -18 / f, 30 / f], atol=1e-9)
+    assert console_errors(d) == []
+
+
+def test_viewer_plays_scrubs_and_toggles(browser):
+    d = browser
+    m = box_mesh()
+    s = Session(mode="view", layers={"high-res": m, "control": box_mesh(-1.2, 1.2)}, motion=motion())
+    with start(s) as r:
+        d.get(r.url)
+        wait_for(d, "return window.LA_STATE && window.LA_STATE.ready")
+        assert d.execute_script("return window.LA_STATE.motion.fps") == 20.0
+        wait_for(d, "return window.LA_STATE.frame >= 3")  # playing advances frames
+        label = d.find_element("id", "frame-label").text
+        assert label.startswith("frame ")
+        # pause, then scrub with the slider
+        d.find_element("id", "play").click()
+        assert d.execute_script("return window.LA_STATE.playing") is False
+        d.execute_script(
+            "const s = document.getElementById('slider'); s.value = '17';"
+            "s.dispatchEvent(new Event('input'));"
+        )
+        assert d.execute_script("return window.LA_STATE.frame") == 17
+        assert "frame 17 / 39" in d.find_element("id", "frame-label").text
+        # toggles redraw without errors; hiding everything leaves an empty canvas
+        for name in ("skeleton", "control", "high-res"):
+            d.find_element("id", f"show-{name}").click()
+        blank = d.execute_script(
+            "const c = document.getElementById('view');"
+            "const a = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;"
+            "return a.every(v => v === 0);"
+        )
+        assert blank
+        d.find_element("id", "show-skeleton").click()
+        drawn = d.execute_script(
+            "const c = document.getElementById('view');"
+            "const a = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;"
+            "return a.some(v => v !== 0);"
+        )
+        assert drawn
+        # play again: the frame moves on from 17
+        d.find_element("id", "play").click()
+        wait_for(d, "return window.LA_STATE.frame !== 17")
+        assert console_errors(d) == []
