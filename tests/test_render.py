@@ -6,13 +6,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from objtext import read_ascii_ply, read_obj
+from tests.conftest import need
 
 import layeranim_rs as la
 from layeranim_rs import render as R
-from layeranim_rs.commands import render as render_cmd
 from layeranim_rs.cli import main
-from tests.conftest import need
+from layeranim_rs.commands import render as render_cmd
+from objtext import read_ascii_ply, read_obj
 
 CUBE = ([-1.0, -1.0, -1.0], [1.0, 1.0, 1.0])
 WHITE = (255, 255, 255, 255)
@@ -57,7 +57,9 @@ def test_unit_square_covers_exactly_the_expected_pixels():
 
 def test_views_see_the_expected_side():
     # a square facing +x is seen edge-on from the front and fully from the side
-    v = np.array([[0.5, -0.5, -0.5], [0.5, -0.5, 0.5], [0.5, 0.5, 0.5], [0.5, 0.5, -0.5]], np.float32)
+    v = np.array(
+        [[0.5, -0.5, -0.5], [0.5, -0.5, 0.5], [0.5, 0.5, 0.5], [0.5, 0.5, -0.5]], np.float32
+    )
     m = la.TriMesh(v, np.array([[0, 1, 2], [0, 2, 3]], np.uint32))
     colors = np.full((2, 3), 9, np.uint8)
     side = flat(m, view="side", colors=colors, per="face")
@@ -183,7 +185,7 @@ def test_spot_textured_render(shared_data):
     body = img[..., :3][(img[..., :3] != R.BACKGROUND[:3]).any(-1)]
     assert len(body) > 0.1 * 200 * 150
     # the texture's black patches and pink muzzle appear
-    assert ((body.max(1) < 80)).sum() > 100
+    assert (body.max(1) < 80).sum() > 100
     assert ((body[:, 0] > 180) & (body[:, 2] < 150)).sum() > 20
 
 
@@ -203,7 +205,10 @@ def test_cli_render_views_and_motion_sheet(tmp_path, monkeypatch, capsys):
     m = sphere()
     monkeypatch.setattr(render_cmd, "load_mesh", lambda p: m)
     out = tmp_path / "s.png"
-    assert main(["render", "x.ply", "--view", "front,side,top", "--size", "64x48", "-o", str(out)]) == 0
+    assert (
+        main(["render", "x.ply", "--view", "front,side,top", "--size", "64x48", "-o", str(out)])
+        == 0
+    )
     from PIL import Image
 
     with Image.open(out) as im:

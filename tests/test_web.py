@@ -45,7 +45,9 @@ def motion(n: int = 40, fps: float = 20.0) -> dict[str, Any]:
         p = [list(map(float, q)) for q in SKELETON["positions"]]
         p[3] = [0.6 * np.cos(a), 0.3 + 0.4 * np.sin(a), -0.2]
         frames.append(p)
-    return validate_motion({"fps": fps, **{k: SKELETON[k] for k in ("names", "parents")}, "frames": frames})
+    return validate_motion(
+        {"fps": fps, **{k: SKELETON[k] for k in ("names", "parents")}, "frames": frames}
+    )
 
 
 @pytest.fixture
@@ -318,7 +320,9 @@ def test_fit_page_drag_in_side_view_keeps_x(browser, fit_server):
 def test_viewer_plays_scrubs_and_toggles(browser):
     d = browser
     m = box_mesh()
-    s = Session(mode="view", layers={"high-res": m, "control": box_mesh(-1.2, 1.2)}, motion=motion())
+    s = Session(
+        mode="view", layers={"high-res": m, "control": box_mesh(-1.2, 1.2)}, motion=motion()
+    )
     with start(s) as r:
         d.get(r.url)
         wait_for(d, "return window.LA_STATE && window.LA_STATE.ready")

@@ -16,7 +16,11 @@ fn sphere(rings: usize) -> (Vec<[f32; 3]>, Vec<[u32; 3]>) {
         for j in 0..m {
             let ph = std::f32::consts::PI * j as f32 / rings as f32;
             let r = 1.0 + 0.05 * (7.0 * th).sin() * (9.0 * ph).cos();
-            v.push([r * th.sin() * ph.cos(), r * th.cos(), r * th.sin() * ph.sin()]);
+            v.push([
+                r * th.sin() * ph.cos(),
+                r * th.cos(),
+                r * th.sin() * ph.sin(),
+            ]);
         }
     }
     let m = m as u32;

@@ -19,7 +19,9 @@ def bumpy_sphere(rings: int = 224) -> TriMesh:
     """A UV sphere with ``(rings+1)·2·rings`` vertices (≈100k for 224), bumped so the
     shading varies."""
     th, ph = np.meshgrid(
-        np.linspace(0, np.pi, rings + 1), np.linspace(0, 2 * np.pi, 2 * rings + 1)[:-1], indexing="ij"
+        np.linspace(0, np.pi, rings + 1),
+        np.linspace(0, 2 * np.pi, 2 * rings + 1)[:-1],
+        indexing="ij",
     )
     r = 1.0 + 0.05 * np.sin(7 * th) * np.cos(9 * ph)
     v = np.stack([r * np.sin(th) * np.cos(ph), r * np.cos(th), r * np.sin(th) * np.sin(ph)], -1)
@@ -53,7 +55,7 @@ def main() -> None:
         t = _best(lambda size=size, ss=ss: render_image(mesh, size=size, supersample=ss), 3)
         rows.append((f"1 picture {size[0]}×{size[1]}, supersample {ss}", 1, t))
     n = 36
-    joints = [np.asarray(skel["positions"]) + [0.02 * k, 0, 0] for k in range(n)]
+    joints = [[*np.asarray(skel["positions"]), 0.02 * k, 0, 0] for k in range(n)]
     for ss in (1, 2):
         t = _best(
             lambda ss=ss: render_frames(

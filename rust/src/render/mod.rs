@@ -85,6 +85,9 @@ pub struct Overlay {
     pub on_top: bool,
 }
 
+/// Texture coordinates `#UV × 2` and their per-corner indices `#F × 3`.
+pub type Uvs<'a> = (&'a [[f32; 2]], &'a [[u32; 3]]);
+
 /// What to draw.
 #[derive(Debug, Clone, Copy)]
 pub struct Scene<'a> {
@@ -95,7 +98,7 @@ pub struct Scene<'a> {
     /// unit vertex normals `#V × 3` for smooth shading (computed when `None`)
     pub normals: Option<&'a [[f32; 3]]>,
     /// texture coordinates `#UV × 2` and per-corner indices `#F × 3`
-    pub uvs: Option<(&'a [[f32; 2]], &'a [[u32; 3]])>,
+    pub uvs: Option<Uvs<'a>>,
     /// explicit colours (take precedence over the texture)
     pub colors: &'a Colors,
     /// texture image (used with `uvs` when `colors` is `None`)
