@@ -7,6 +7,7 @@ pipeline and the ``layeranim`` command line.
 """
 
 from layeranim_rs._core import (
+    AabbTree,
     FormatError,
     InvalidInputError,
     LayeranimError,
@@ -16,6 +17,7 @@ from layeranim_rs._core import (
 from layeranim_rs.io import load_mesh, save_mesh
 
 __all__ = [
+    "AabbTree",
     "FormatError",
     "InvalidInputError",
     "LayeranimError",

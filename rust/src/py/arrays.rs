@@ -91,6 +91,27 @@ pub fn float_rows<const K: usize>(obj: &Bound<'_, PyAny>, what: &str) -> PyResul
     ))
 }
 
+/// `(n, K)` float array → rows of f64 (query points and solver inputs keep their
+/// precision; float32 is widened exactly).
+pub fn f64_rows<const K: usize>(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<Vec<[f64; K]>> {
+    if let Ok(a) = obj.cast::<PyArray2<f64>>() {
+        return rows_of::<f64, K>(a, what);
+    }
+    if let Ok(a) = obj.cast::<PyArray2<f32>>() {
+        let r = rows_of::<f32, K>(a, what)?;
+        return Ok(r
+            .into_iter()
+            .map(|row| std::array::from_fn(|i| row[i] as f64))
+            .collect());
+    }
+    Err(type_error(
+        what,
+        &format!("a C-contiguous (n, {K}) float64 or float32 numpy array"),
+        obj,
+        &format!("np.ascontiguousarray({what}, dtype=np.float64)"),
+    ))
+}
+
 fn check_u32(v: i64, what: &str, flat: usize, k: usize) -> PyResult<u32> {
     if v < 0 || v > u32::MAX as i64 {
         return Err(PyValueError::new_err(format!(

@@ -6,6 +6,7 @@ mod arrays;
 mod detach;
 mod errors;
 mod mesh;
+mod spatial;
 
 use pyo3::prelude::*;
 
@@ -16,6 +17,8 @@ mod _core {
     use super::errors::{FormatError, InvalidInputError, LayeranimError};
     #[pymodule_export]
     use super::mesh::PyTriMesh;
+    #[pymodule_export]
+    use super::spatial::PyAabbTree;
 
     use pyo3::prelude::*;
 

@@ -1,0 +1,359 @@
+//! The normal volume of a triangle and the point-to-surface mapping of one triangle.
+//!
+//! Based on: Sun et al. 2001, §3.2, eqs. 2, 7–9 (SPEC §2, §2.1).
+//!
+//! For `T = (V_a, V_b, V_c)` with vertex normals `(N_a, N_b, N_c)` the offset triangle
+//! at parameter `d` has corners `V_k + d N_k`. A point `P` lies in its plane iff the
+//! cubic `g(d) = c0 + c1 d + c2 d² + c3 d³ = 0`, with
+//! `e1 = V_b−V_a, e2 = V_c−V_a, f1 = N_b−N_a, f2 = N_c−N_a, q = P−V_a`,
+//! `n0 = e1×e2, n1 = e1×f2 + f1×e2, n2 = f1×f2` and
+//! `c0 = q·n0, c1 = q·n1 − N_a·n0, c2 = q·n2 − N_a·n1, c3 = −N_a·n2`.
+//!
+//! Root finding never divides by the leading coefficient: the window `[−D, D]` is
+//! cut at the critical points of `g` (stable quadratic formula), and every monotone
+//! piece with a sign change is solved by safeguarded Newton–bisection to full f64
+//! precision. This is exact when the cubic degenerates to a quadratic or a line
+//! (equal normals: a flat triangle gives `d` = signed distance to its plane).
+//! Roots where the offset triangle has folded over (`(n0 + d n1 + d² n2)·n0 ≤ 0`) are
+//! discarded; a root is valid when the barycentrics of `P` in `T(d)` are all `≥ −ε`;
+//! the mapping is the valid root of smallest `|d|`.
+
+use crate::math::DVec3;
+
+/// One triangle with its vertex normals, prepared for repeated solves (f64).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NvTriangle {
+    /// first vertex `V_a`
+    pub va: DVec3,
+    /// `e1 = V_b − V_a`
+    pub e1: DVec3,
+    /// `e2 = V_c − V_a`
+    pub e2: DVec3,
+    /// normal at `V_a` (not necessarily unit)
+    pub na: DVec3,
+    /// `f1 = N_b − N_a`
+    pub f1: DVec3,
+    /// `f2 = N_c − N_a`
+    pub f2: DVec3,
+    /// `n0 = e1 × e2`
+    pub n0: DVec3,
+    /// `n1 = e1 × f2 + f1 × e2`
+    pub n1: DVec3,
+    /// `n2 = f1 × f2`
+    pub n2: DVec3,
+}
+
+/// A point's coordinates in one triangle's normal volume: `P = α(V_a + d N_a) +
+/// β(V_b + d N_b) + γ(V_c + d N_c)`, `γ = 1 − α − β`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NvCoord {
+    /// barycentric weight of `V_a`
+    pub alpha: f64,
+    /// barycentric weight of `V_b`
+    pub beta: f64,
+    /// offset along the interpolated normal
+    pub d: f64,
+}
+
+impl NvCoord {
+    /// `γ = 1 − α − β`.
+    #[inline]
+    pub fn gamma(&self) -> f64 {
+        1.0 - self.alpha - self.beta
+    }
+}
+
+impl NvTriangle {
+    /// Prepare triangle `(va, vb, vc)` with vertex normals `(na, nb, nc)`.
+    #[inline]
+    pub fn new(va: DVec3, vb: DVec3, vc: DVec3, na: DVec3, nb: DVec3, nc: DVec3) -> Self {
+        let e1 = vb - va;
+        let e2 = vc - va;
+        let f1 = nb - na;
+        let f2 = nc - na;
+        NvTriangle {
+            va,
+            e1,
+            e2,
+            na,
+            f1,
+            f2,
+            n0: e1.cross(e2),
+            n1: e1.cross(f2) + f1.cross(e2),
+            n2: f1.cross(f2),
+        }
+    }
+
+    /// The cubic's coefficients `[c0, c1, c2, c3]` for point `p`.
+    #[inline]
+    pub fn cubic(&self, p: DVec3) -> [f64; 4] {
+        let q = p - self.va;
+        [
+            q.dot(self.n0),
+            q.dot(self.n1) - self.na.dot(self.n0),
+            q.dot(self.n2) - self.na.dot(self.n1),
+            -self.na.dot(self.n2),
+        ]
+    }
+
+    /// The point with coordinates `c` (eq. 8): `α(V_a+dN_a) + β(V_b+dN_b) + γ(V_c+dN_c)`.
+    #[inline]
+    pub fn point(&self, c: NvCoord) -> DVec3 {
+        // = V_a + d N_a + β(e1 + d f1) + γ(e2 + d f2)
+        let g = c.gamma();
+        self.va + self.na * c.d + (self.e1 + self.f1 * c.d) * c.beta + (self.e2 + self.f2 * c.d) * g
+    }
+
+    /// Barycentrics `(α, β)` of `p` in the offset triangle `T(d)` (projected onto its
+    /// plane); `None` when `T(d)` is degenerate or has folded over (eq. 9 check).
+    #[inline]
+    pub fn barycentric_at(&self, p: DVec3, d: f64) -> Option<(f64, f64)> {
+        let n = self.n0 + self.n1 * d + self.n2 * (d * d);
+        if n.dot(self.n0) <= 0.0 {
+            return None;
+        }
+        let nn = n.length_squared();
+        if nn <= 0.0 || !nn.is_finite() {
+            return None;
+        }
+        let a = self.va + self.na * d;
+        let ab = self.e1 + self.f1 * d;
+        let ac = self.e2 + self.f2 * d;
+        let ap = p - a;
+        // P = A + β AB + γ AC (in the plane)
+        let beta = ap.cross(ac).dot(n) / nn;
+        let gamma = ab.cross(ap).dot(n) / nn;
+        Some((1.0 - beta - gamma, beta))
+    }
+
+    /// Map `p` into this triangle's normal volume within `|d| ≤ window`: the valid
+    /// root of smallest `|d|` whose barycentrics are all `≥ −eps`, or `None`.
+    pub fn map(&self, p: DVec3, window: f64, eps: f64) -> Option<NvCoord> {
+        let c = self.cubic(p);
+        let mut roots = [0.0f64; 3];
+        let n = real_roots_in(c, -window, window, &mut roots);
+        let mut best: Option<NvCoord> = None;
+        for &d in &roots[..n] {
+            if let Some(b) = &best {
+                if d.abs() >= b.d.abs() {
+                    continue;
+                }
+            }
+            if let Some((alpha, beta)) = self.barycentric_at(p, d) {
+                let gamma = 1.0 - alpha - beta;
+                if alpha >= -eps && beta >= -eps && gamma >= -eps {
+                    best = Some(NvCoord { alpha, beta, d });
+                }
+            }
+        }
+        best
+    }
+}
+
+#[inline]
+fn eval(c: [f64; 4], x: f64) -> f64 {
+    ((c[3] * x + c[2]) * x + c[1]) * x + c[0]
+}
+
+#[inline]
+fn deriv(c: [f64; 4], x: f64) -> f64 {
+    (3.0 * c[3] * x + 2.0 * c[2]) * x + c[1]
+}
+
+/// Roots of `a x² + b x + c` (stable form; degenerates to the line), written to
+/// `out`; returns how many.
+#[inline]
+fn quadratic_roots(a: f64, b: f64, c: f64, out: &mut [f64; 2]) -> usize {
+    if a == 0.0 {
+        if b == 0.0 {
+            return 0;
+        }
+        out[0] = -c / b;
+        return 1;
+    }
+    let disc = b * b - 4.0 * a * c;
+    if disc < 0.0 {
+        return 0;
+    }
+    let s = disc.sqrt();
+    let q = -0.5 * (b + if b >= 0.0 { s } else { -s });
+    if q == 0.0 {
+        out[0] = 0.0;
+        return 1;
+    }
+    out[0] = q / a;
+    out[1] = c / q;
+    2
+}
+
+/// Solve on a bracket `[lo, hi]` where `g(lo)` and `g(hi)` differ in sign and `g` is
+/// monotone: safeguarded Newton, falling back to bisection.
+#[inline]
+fn polish(c: [f64; 4], mut lo: f64, mut hi: f64, mut glo: f64) -> f64 {
+    let mut x = 0.5 * (lo + hi);
+    for _ in 0..100 {
+        let gx = eval(c, x);
+        if gx == 0.0 {
+            return x;
+        }
+        if (gx < 0.0) == (glo < 0.0) {
+            lo = x;
+            glo = gx;
+        } else {
+            hi = x;
+        }
+        let dg = deriv(c, x);
+        let mut nx = x - gx / dg;
+        if !(nx > lo && nx < hi && nx.is_finite()) {
+            nx = 0.5 * (lo + hi);
+        }
+        if (nx - x).abs() <= 4.0 * f64::EPSILON * x.abs().max(f64::MIN_POSITIVE) || hi - lo == 0.0 {
+            return nx;
+        }
+        if nx == lo || nx == hi {
+            return nx;
+        }
+        x = nx;
+    }
+    x
+}
+
+/// Real roots of the cubic `c` in `[lo, hi]`, ascending, into `out`; returns how
+/// many (at most 3). Robust for any leading coefficient, including zero.
+pub fn real_roots_in(c: [f64; 4], lo: f64, hi: f64, out: &mut [f64; 3]) -> usize {
+    // cut points: lo, critical points inside (lo, hi), hi
+    let mut crit = [0.0f64; 2];
+    let nc = quadratic_roots(3.0 * c[3], 2.0 * c[2], c[1], &mut crit);
+    let mut cuts = [lo, 0.0, 0.0, hi];
+    let mut k = 1;
+    let (mut c0, mut c1) = (crit[0], crit[1]);
+    if nc == 2 && c0 > c1 {
+        std::mem::swap(&mut c0, &mut c1);
+    }
+    for &x in [c0, c1].iter().take(nc) {
+        if x > lo && x < hi && x.is_finite() {
+            cuts[k] = x;
+            k += 1;
+        }
+    }
+    cuts[k] = hi;
+    let cuts = &cuts[..=k];
+    let scale =
+        c[0].abs() + (c[1].abs() + (c[2].abs() + c[3].abs() * hi.abs()) * hi.abs()) * hi.abs();
+    let tol = 1e-13 * scale;
+    let mut n = 0;
+    let mut push = |x: f64, out: &mut [f64; 3]| {
+        if n < 3 && (n == 0 || x > out[n - 1]) {
+            out[n] = x;
+            n += 1;
+        }
+    };
+    let mut ga = eval(c, cuts[0]);
+    if ga == 0.0 {
+        push(cuts[0], out);
+    }
+    for w in cuts.windows(2) {
+        let (a, b) = (w[0], w[1]);
+        let gb = eval(c, b);
+        if gb == 0.0 {
+            push(b, out);
+        } else if ga != 0.0 && (ga < 0.0) != (gb < 0.0) {
+            let r = polish(c, a, b, ga);
+            push(r, out);
+        } else if b < hi && gb.abs() <= tol {
+            // a double root touching zero at a critical point
+            push(b, out);
+        }
+        ga = gb;
+    }
+    n
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn roots(c: [f64; 4], lo: f64, hi: f64) -> Vec<f64> {
+        let mut o = [0.0; 3];
+        let n = real_roots_in(c, lo, hi, &mut o);
+        o[..n].to_vec()
+    }
+
+    #[test]
+    fn cubic_quadratic_linear_and_constant() {
+        // (x-1)(x+0.5)(x-0.25)
+        let c = [0.125, -0.375, -0.75, 1.0];
+        let r = roots(c, -2.0, 2.0);
+        assert_eq!(r.len(), 3);
+        for (a, b) in r.iter().zip([-0.5, 0.25, 1.0]) {
+            assert!((a - b).abs() < 1e-14, "{r:?}");
+        }
+        assert_eq!(roots(c, 0.0, 0.9).len(), 1);
+        // quadratic with a tiny cubic term: x^2 - 0.04
+        let r = roots([-0.04, 0.0, 1.0, 1e-20], -1.0, 1.0);
+        assert_eq!(r.len(), 2);
+        assert!((r[0] + 0.2).abs() < 1e-14 && (r[1] - 0.2).abs() < 1e-14);
+        // line
+        let r = roots([0.3, -2.0, 0.0, 0.0], -1.0, 1.0);
+        assert_eq!(r, vec![0.15]);
+        assert!(roots([1.0, 0.0, 0.0, 0.0], -1.0, 1.0).is_empty());
+        // double root x^2
+        let r = roots([0.0, 0.0, 1.0, 0.0], -1.0, 1.0);
+        assert_eq!(r, vec![0.0]);
+    }
+
+    #[test]
+    fn flat_triangle_gives_signed_plane_distance() {
+        let n = DVec3::Z;
+        let t = NvTriangle::new(DVec3::ZERO, DVec3::X, DVec3::Y, n, n, n);
+        let c = t.map(DVec3::new(0.2, 0.3, 0.7), 1.0, 1e-9).unwrap();
+        assert!((c.d - 0.7).abs() < 1e-15);
+        assert!((c.alpha - 0.5).abs() < 1e-15 && (c.beta - 0.2).abs() < 1e-15);
+        let c = t.map(DVec3::new(0.2, 0.3, -0.4), 1.0, 1e-9).unwrap();
+        assert!((c.d + 0.4).abs() < 1e-15);
+        assert!(t.map(DVec3::new(0.2, 0.3, 2.0), 1.0, 1e-9).is_none());
+        assert!(t.map(DVec3::new(2.0, 0.3, 0.1), 1.0, 1e-9).is_none());
+    }
+
+    #[test]
+    fn random_points_round_trip() {
+        // splitmix64 for a reproducible stream
+        let mut s = 0x1234_5678_9abc_def0u64;
+        let mut rnd = || {
+            s = s.wrapping_add(0x9e37_79b9_7f4a_7c15);
+            let mut z = s;
+            z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+            ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut tested = 0;
+        for _ in 0..4000 {
+            let mut v = || DVec3::new(rnd(), rnd(), rnd());
+            let (va, vb, vc) = (v() * 2.0, v() * 2.0, v() * 2.0);
+            let n0 = (vb - va).cross(vc - va).normalize();
+            let mut tilt = || (n0 + (DVec3::new(rnd(), rnd(), rnd()) - 0.5) * 0.8).normalize();
+            let t = NvTriangle::new(va, vb, vc, tilt(), tilt(), tilt());
+            let (a, b) = (rnd(), rnd());
+            let (a, b) = if a + b > 1.0 {
+                (1.0 - a, 1.0 - b)
+            } else {
+                (a, b)
+            };
+            let want = NvCoord {
+                alpha: a,
+                beta: b,
+                d: (rnd() - 0.5) * 0.2,
+            };
+            if t.n0.length() < 0.2 || t.barycentric_at(t.point(want), want.d).is_none() {
+                continue; // a sliver, or an offset triangle that has folded over
+            }
+            tested += 1;
+            let p = t.point(want);
+            let got = t.map(p, 0.2, 1e-9).expect("inside its own normal volume");
+            let back = t.point(got);
+            assert!((back - p).length() < 1e-9, "{want:?} {got:?}");
+            assert!(got.d.abs() <= want.d.abs() + 1e-12);
+        }
+        assert!(tested > 1000, "only {tested} cases");
+    }
+}
