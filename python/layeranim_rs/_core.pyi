@@ -3,7 +3,6 @@ from typing import Any, final
 
 import numpy as np
 import numpy.typing as npt
-from typing_extensions import disjoint_base
 
 __version__: str
 
@@ -15,7 +14,6 @@ _F32 = npt.NDArray[np.float32]
 _U32 = npt.NDArray[np.uint32]
 
 @final
-@disjoint_base
 class TriMesh:
     def __new__(
         cls,
@@ -78,7 +76,6 @@ def triangulate_range_grid(
 ) -> tuple[_U32, float, float]: ...
 
 @final
-@disjoint_base
 class AabbTree:
     def __new__(cls, mesh: TriMesh) -> AabbTree: ...
     def __len__(self) -> int: ...
