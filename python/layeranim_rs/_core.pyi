@@ -85,3 +85,14 @@ class AabbTree:
     def ray_cast(
         self, origins: npt.NDArray[Any], directions: npt.NDArray[Any], t_max: float = ...
     ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float64], npt.NDArray[np.float64]]: ...
+
+def sample_capsules(
+    a: npt.NDArray[Any],
+    b: npt.NDArray[Any],
+    radii: npt.NDArray[Any],
+    origin: tuple[float, float, float] | list[float],
+    spacing: float,
+    dims: tuple[int, int, int] | list[int],
+    blend: float = 0.0,
+    relief: tuple[float, float] | None = None,
+) -> npt.NDArray[np.float32]: ...

@@ -5,6 +5,7 @@
 mod arrays;
 mod detach;
 mod errors;
+mod implicit;
 mod mesh;
 mod spatial;
 
@@ -26,6 +27,7 @@ mod _core {
     fn init(m: &Bound<'_, PyModule>) -> PyResult<()> {
         m.add("__version__", env!("CARGO_PKG_VERSION"))?;
         m.add_function(wrap_pyfunction!(super::mesh::triangulate_range_grid, m)?)?;
+        m.add_function(wrap_pyfunction!(super::implicit::sample_capsules, m)?)?;
         Ok(())
     }
 }
