@@ -1,4 +1,5 @@
 # Hand-written stubs of the compiled core, checked by `mypy.stubtest` (make lint).
+from os import PathLike
 from typing import Any
 
 import numpy as np
@@ -73,3 +74,7 @@ def triangulate_range_grid(
     max_edge_factor: float = 3.0,
     view: tuple[float, float, float] | list[float] = ...,
 ) -> tuple[U32, float, float]: ...
+def obj_load(path: str | PathLike[str]) -> tuple[TriMesh, list[str]]: ...
+def obj_dumps(
+    mesh: TriMesh, mtl_name: str | None = None, texture: str | None = None
+) -> tuple[str, str | None]: ...

@@ -5,6 +5,7 @@
 mod arrays;
 mod detach;
 mod errors;
+mod io;
 mod mesh;
 
 use pyo3::prelude::*;
@@ -23,6 +24,8 @@ mod _core {
     fn init(m: &Bound<'_, PyModule>) -> PyResult<()> {
         m.add("__version__", env!("CARGO_PKG_VERSION"))?;
         m.add_function(wrap_pyfunction!(super::mesh::triangulate_range_grid, m)?)?;
+        m.add_function(wrap_pyfunction!(super::io::obj_load, m)?)?;
+        m.add_function(wrap_pyfunction!(super::io::obj_dumps, m)?)?;
         Ok(())
     }
 }
