@@ -1,4 +1,5 @@
 # Hand-written stubs of the compiled core, checked by `mypy.stubtest` (make lint).
+from os import PathLike
 from typing import Any, final
 
 import numpy as np
@@ -96,3 +97,7 @@ def sample_capsules(
     blend: float = 0.0,
     relief: tuple[float, float] | None = None,
 ) -> npt.NDArray[np.float32]: ...
+def obj_load(path: str | PathLike[str]) -> tuple[TriMesh, list[str]]: ...
+def obj_dumps(
+    mesh: TriMesh, mtl_name: str | None = None, texture: str | None = None
+) -> tuple[str, str | None]: ...

@@ -6,6 +6,7 @@ mod arrays;
 mod detach;
 mod errors;
 mod implicit;
+mod io;
 mod mesh;
 mod spatial;
 
@@ -28,6 +29,8 @@ mod _core {
         m.add("__version__", env!("CARGO_PKG_VERSION"))?;
         m.add_function(wrap_pyfunction!(super::mesh::triangulate_range_grid, m)?)?;
         m.add_function(wrap_pyfunction!(super::implicit::sample_capsules, m)?)?;
+        m.add_function(wrap_pyfunction!(super::io::obj_load, m)?)?;
+        m.add_function(wrap_pyfunction!(super::io::obj_dumps, m)?)?;
         Ok(())
     }
 }
