@@ -14,6 +14,7 @@
 //! outputs and combined in a fixed order so that any thread count gives the same bytes.
 
 pub mod error;
+pub mod fusion;
 pub mod geometry;
 pub mod io;
 pub mod math;

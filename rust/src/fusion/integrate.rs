@@ -1,0 +1,527 @@
+//! Integration of one mesh patch into the sparse grid through the normal volumes of
+//! its triangles, with the overlap tests and weighting of geometric fusion.
+//!
+//! Based on: SPEC §3 steps 1–2 (Sun et al. 2001 §3.3, Hilton et al. 1996 "Reliable
+//! surface reconstruction from multiple range images"); the per-triangle mapping is
+//! SPEC §2.1 ([`NvTriangle::map`]).
+//!
+//! 1. Vertex normals of the patch by eq. 1; per-vertex weight `w = conf / σ²`
+//!    multiplied by a taper that falls linearly from 1 to 0 over `taper` (a few voxel
+//!    lengths) of edge-path distance towards the patch's boundary edges.
+//! 2. Each triangle's normal volume `NV(T)` (`|d| ≤ d_max`) lies in the bounding box
+//!    of its six offset corners `V_k ± d_max N_k`; the triangle is binned to every
+//!    8³ block that box touches.
+//! 3. Parallel over blocks (each block is written by one task only): the block's
+//!    triangles are visited in ascending order, every voxel centre in the box is
+//!    mapped by §2.1, and the voxel keeps the candidate `(d, n̂, w)` of smallest `|d|`
+//!    (first triangle on ties) — one candidate per voxel and patch.
+//! 4. The candidate is fused with the voxel's state: when it agrees (proximity
+//!    `|d − d_s| ≤ d_max` and orientation `n̂·n̂_s ≥ cos θ_max`) by weighted average of
+//!    `d` and of the normal; when it disagrees the surface nearer the voxel (smaller
+//!    `|d|`) wins, so the two sides of a thin part stay apart.
+//!
+//! The result depends only on the order of the patches, never on the thread count.
+
+use std::cmp::Ordering;
+use std::collections::BinaryHeap;
+
+use rayon::prelude::*;
+
+use super::sparse_grid::{
+    block_key, check_range, decode_normal, encode_normal, local_index, SparseGrid, Voxel, BLOCK,
+    BLOCK_VOXELS,
+};
+use crate::error::{Error, Result};
+use crate::geometry::normal_volume::NvTriangle;
+use crate::math::{dv, DVec3};
+use crate::mesh::vertex_normals;
+
+/// Fusion parameters (SPEC §3).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FusionParams {
+    /// voxel size `h`
+    pub voxel_size: f64,
+    /// envelope `d_max`: the normal volumes reach `|d| ≤ d_max`
+    pub d_max: f64,
+    /// orientation threshold `cos θ_max`
+    pub cos_max: f64,
+    /// length over which weights taper to zero towards a patch boundary
+    pub taper: f64,
+}
+
+/// One patch to integrate.
+#[derive(Debug, Clone, Copy)]
+pub struct Patch<'a> {
+    /// positions: `#V × 3`, in the grid's world frame
+    pub vertices: &'a [[f32; 3]],
+    /// triangles: `#F × 3`, counter-clockwise seen from outside (from the sensor)
+    pub faces: &'a [[u32; 3]],
+    /// patch weight, `1/σ²` (1 when σ is unknown)
+    pub weight: f64,
+    /// optional per-vertex confidence: `#V` (multiplies the weight)
+    pub confidence: Option<&'a [f32]>,
+}
+
+/// What one integration did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct IntegrateReport {
+    /// triangles of the patch
+    pub triangles: usize,
+    /// triangles skipped (degenerate, a zero vertex normal, or zero weight)
+    pub skipped_triangles: usize,
+    /// voxel candidates produced (after the per-patch smallest-|d| selection)
+    pub candidates: usize,
+    /// blocks allocated by this patch
+    pub new_blocks: usize,
+}
+
+/// Per-vertex taper `#V`: 0 on boundary vertices (those of an edge with one face, or
+/// of a non-manifold edge), rising linearly to 1 at edge-path distance `length`.
+pub fn boundary_taper(vertices: &[[f32; 3]], faces: &[[u32; 3]], length: f64) -> Vec<f32> {
+    let nv = vertices.len();
+    let mut keys: Vec<u64> = faces
+        .par_iter()
+        .flat_map_iter(|f| {
+            (0..3).map(move |k| {
+                let (a, b) = (f[k], f[(k + 1) % 3]);
+                ((a.min(b) as u64) << 32) | a.max(b) as u64
+            })
+        })
+        .collect();
+    keys.par_sort_unstable();
+    // unique edges with their face counts
+    let mut edges: Vec<(u32, u32)> = Vec::with_capacity(keys.len() / 2 + 1);
+    let mut dist = vec![f64::INFINITY; nv];
+    let mut i = 0;
+    while i < keys.len() {
+        let mut j = i + 1;
+        while j < keys.len() && keys[j] == keys[i] {
+            j += 1;
+        }
+        let (a, b) = ((keys[i] >> 32) as u32, keys[i] as u32);
+        if a != b {
+            edges.push((a, b));
+            if j - i != 2 {
+                dist[a as usize] = 0.0;
+                dist[b as usize] = 0.0;
+            }
+        }
+        i = j;
+    }
+    if !(length > 0.0) {
+        return vec![1.0; nv];
+    }
+    // CSR adjacency
+    let mut deg = vec![0u32; nv + 1];
+    for &(a, b) in &edges {
+        deg[a as usize + 1] += 1;
+        deg[b as usize + 1] += 1;
+    }
+    for v in 0..nv {
+        deg[v + 1] += deg[v];
+    }
+    let mut fill = deg.clone();
+    let mut adj = vec![0u32; edges.len() * 2];
+    for &(a, b) in &edges {
+        adj[fill[a as usize] as usize] = b;
+        fill[a as usize] += 1;
+        adj[fill[b as usize] as usize] = a;
+        fill[b as usize] += 1;
+    }
+    // multi-source Dijkstra, bounded by `length`
+    #[derive(PartialEq)]
+    struct Item(f64, u32);
+    impl Eq for Item {}
+    impl Ord for Item {
+        fn cmp(&self, o: &Self) -> Ordering {
+            o.0.total_cmp(&self.0).then(o.1.cmp(&self.1))
+        }
+    }
+    impl PartialOrd for Item {
+        fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
+            Some(self.cmp(o))
+        }
+    }
+    let mut heap: BinaryHeap<Item> = (0..nv as u32)
+        .filter(|&v| dist[v as usize] == 0.0)
+        .map(|v| Item(0.0, v))
+        .collect();
+    while let Some(Item(dv_, v)) = heap.pop() {
+        if dv_ > dist[v as usize] {
+            continue;
+        }
+        let pv = dv(vertices[v as usize]);
+        for &u in &adj[deg[v as usize] as usize..deg[v as usize + 1] as usize] {
+            let nd = dv_ + (dv(vertices[u as usize]) - pv).length();
+            if nd < dist[u as usize] && nd < length {
+                dist[u as usize] = nd;
+                heap.push(Item(nd, u));
+            }
+        }
+    }
+    dist.iter().map(|&d| (d / length).min(1.0) as f32).collect()
+}
+
+/// A triangle prepared for the voxel loop.
+struct Prep {
+    nv: NvTriangle,
+    unit_n: DVec3,
+    w: [f64; 3],
+    lo: [i64; 3],
+    hi: [i64; 3],
+}
+
+#[derive(Clone, Copy)]
+struct Cand {
+    d: f64,
+    w: f64,
+    n: DVec3,
+}
+
+/// Integrate one patch into `grid` (SPEC §3 steps 1–2). Deterministic for any
+/// thread count.
+pub fn integrate_patch(
+    grid: &mut SparseGrid,
+    params: &FusionParams,
+    patch: &Patch<'_>,
+) -> Result<IntegrateReport> {
+    let (vs, fs) = (patch.vertices, patch.faces);
+    let h = params.voxel_size;
+    let dmax = params.d_max;
+    if !(h > 0.0 && h.is_finite() && dmax > 0.0 && dmax.is_finite()) {
+        return Err(Error::invalid(format!(
+            "voxel size and d_max must be positive and finite, got {h} and {dmax}"
+        )));
+    }
+    if !(patch.weight > 0.0 && patch.weight.is_finite()) {
+        return Err(Error::invalid(format!(
+            "patch weight (1/σ²) must be positive and finite, got {}",
+            patch.weight
+        )));
+    }
+    for (row, f) in fs.iter().enumerate() {
+        for &i in f {
+            if i as usize >= vs.len() {
+                return Err(Error::IndexOutOfRange {
+                    what: "faces".into(),
+                    row,
+                    index: i as u64,
+                    len: vs.len(),
+                });
+            }
+        }
+    }
+    if let Some(c) = patch.confidence {
+        if c.len() != vs.len() {
+            return Err(Error::Shape {
+                what: "confidence".into(),
+                expected: format!("{} values (one per vertex)", vs.len()),
+                got: format!("{}", c.len()),
+            });
+        }
+        if let Some(row) = c.iter().position(|x| !(x.is_finite() && *x >= 0.0)) {
+            return Err(Error::invalid(format!(
+                "confidence[{row}] = {} must be finite and ≥ 0",
+                c[row]
+            )));
+        }
+    }
+    if let Some(row) = vs.iter().position(|v| !v.iter().all(|x| x.is_finite())) {
+        return Err(Error::NonFinite {
+            what: "vertices".into(),
+            row,
+        });
+    }
+    let mut report = IntegrateReport {
+        triangles: fs.len(),
+        ..Default::default()
+    };
+    if fs.is_empty() {
+        return Ok(report);
+    }
+
+    let (normals, _) = vertex_normals(vs, fs);
+    let taper = boundary_taper(vs, fs, params.taper);
+    let vw: Vec<f64> = (0..vs.len())
+        .map(|v| patch.weight * taper[v] as f64 * patch.confidence.map_or(1.0, |c| c[v] as f64))
+        .collect();
+
+    // 1. prepare triangles (None = skipped)
+    let preps: Vec<Option<Prep>> = fs
+        .par_iter()
+        .with_min_len(1024)
+        .map(|f| {
+            let p = [
+                dv(vs[f[0] as usize]),
+                dv(vs[f[1] as usize]),
+                dv(vs[f[2] as usize]),
+            ];
+            let n = [
+                dv(normals[f[0] as usize]),
+                dv(normals[f[1] as usize]),
+                dv(normals[f[2] as usize]),
+            ];
+            let w = [vw[f[0] as usize], vw[f[1] as usize], vw[f[2] as usize]];
+            if n.iter().any(|n| n.length_squared() < 0.25) || w.iter().all(|&w| w <= 0.0) {
+                return None;
+            }
+            let nv = NvTriangle::new(p[0], p[1], p[2], n[0], n[1], n[2]);
+            let l = nv.n0.length();
+            if !(l > 0.0 && l.is_finite()) {
+                return None;
+            }
+            let mut lo = DVec3::splat(f64::INFINITY);
+            let mut hi = DVec3::splat(f64::NEG_INFINITY);
+            for k in 0..3 {
+                for s in [-dmax, dmax] {
+                    let q = p[k] + n[k] * s;
+                    lo = lo.min(q);
+                    hi = hi.max(q);
+                }
+            }
+            let lo = (lo / h).ceil();
+            let hi = (hi / h).floor();
+            Some(Prep {
+                nv,
+                unit_n: nv.n0 / l,
+                w,
+                lo: [lo.x as i64, lo.y as i64, lo.z as i64],
+                hi: [hi.x as i64, hi.y as i64, hi.z as i64],
+            })
+        })
+        .collect();
+    report.skipped_triangles = preps.iter().filter(|p| p.is_none()).count();
+    let (mut glo, mut ghi) = ([i64::MAX; 3], [i64::MIN; 3]);
+    for p in preps.iter().flatten() {
+        for k in 0..3 {
+            glo[k] = glo[k].min(p.lo[k]);
+            ghi[k] = ghi[k].max(p.hi[k]);
+        }
+    }
+    if glo[0] == i64::MAX {
+        return Ok(report);
+    }
+    check_range(glo, ghi, h)?;
+
+    // 2. bin triangles to blocks: (block key, triangle), sorted
+    let mut pairs: Vec<(u64, u32)> = preps
+        .par_iter()
+        .enumerate()
+        .with_min_len(1024)
+        .flat_map_iter(|(t, p)| {
+            let mut out = Vec::new();
+            if let Some(p) = p {
+                if p.lo.iter().zip(&p.hi).all(|(l, h)| l <= h) {
+                    let (bl, bh) = (p.lo.map(|x| x >> 3), p.hi.map(|x| x >> 3));
+                    for bz in bl[2]..=bh[2] {
+                        for by in bl[1]..=bh[1] {
+                            for bx in bl[0]..=bh[0] {
+                                out.push((block_key([bx, by, bz]), t as u32));
+                            }
+                        }
+                    }
+                }
+            }
+            out
+        })
+        .collect();
+    pairs.par_sort_unstable();
+
+    // 3. allocate blocks (serial, in key order), one task per block
+    let before = grid.len();
+    let mut tasks: Vec<(u32, u64, usize, usize)> = Vec::new();
+    let mut i = 0;
+    while i < pairs.len() {
+        let mut j = i + 1;
+        while j < pairs.len() && pairs[j].0 == pairs[i].0 {
+            j += 1;
+        }
+        tasks.push((0, pairs[i].0, i, j));
+        i = j;
+    }
+    // A block is kept only if some voxel of it receives a candidate; allocate
+    // lazily: first compute candidates per task, then insert and merge.
+    let cands: Vec<(usize, Vec<(u16, Cand)>)> = tasks
+        .par_iter()
+        .enumerate()
+        .map(|(ti, &(_, key, s, e))| {
+            let b = super::sparse_grid::key_block(key);
+            let base = [b[0] * BLOCK, b[1] * BLOCK, b[2] * BLOCK];
+            let mut best: Vec<Option<Cand>> = vec![None; BLOCK_VOXELS];
+            for &(_, t) in &pairs[s..e] {
+                let p = preps[t as usize].as_ref().expect("binned triangles exist");
+                let lo = [0, 1, 2].map(|k| p.lo[k].max(base[k]));
+                let hi = [0, 1, 2].map(|k| p.hi[k].min(base[k] + BLOCK - 1));
+                for z in lo[2]..=hi[2] {
+                    for y in lo[1]..=hi[1] {
+                        for x in lo[0]..=hi[0] {
+                            let q = DVec3::new(x as f64 * h, y as f64 * h, z as f64 * h);
+                            if p.unit_n.dot(q - p.nv.va).abs() > dmax {
+                                continue;
+                            }
+                            let li = local_index(x - base[0], y - base[1], z - base[2]);
+                            let bound = best[li].map_or(dmax, |c| c.d.abs());
+                            let Some(c) = p.nv.map(q, bound, 1e-7) else {
+                                continue;
+                            };
+                            if best[li].is_some_and(|b| c.d.abs() >= b.d.abs()) {
+                                continue;
+                            }
+                            let g = c.gamma();
+                            let w = c.alpha * p.w[0] + c.beta * p.w[1] + g * p.w[2];
+                            let n = p.nv.na + p.nv.f1 * c.beta + p.nv.f2 * g;
+                            let nl = n.length();
+                            if !(nl > 0.0) {
+                                continue;
+                            }
+                            best[li] = Some(Cand {
+                                d: c.d,
+                                w: w.max(0.0),
+                                n: n / nl,
+                            });
+                        }
+                    }
+                }
+            }
+            let list: Vec<(u16, Cand)> = best
+                .iter()
+                .enumerate()
+                .filter_map(|(li, c)| c.filter(|c| c.w > 0.0).map(|c| (li as u16, c)))
+                .collect();
+            (ti, list)
+        })
+        .filter(|(_, l)| !l.is_empty())
+        .collect();
+    report.candidates = cands.iter().map(|(_, l)| l.len()).sum();
+    let mut task_of_block: Vec<u32> = Vec::new();
+    let mut block_of: Vec<u32> = Vec::with_capacity(cands.len());
+    for (ti, _) in &cands {
+        block_of.push(grid.get_or_insert(tasks[*ti].1));
+    }
+    report.new_blocks = grid.len() - before;
+    task_of_block.resize(grid.len(), u32::MAX);
+    for (ci, &b) in block_of.iter().enumerate() {
+        task_of_block[b as usize] = ci as u32;
+    }
+
+    // 4. fuse candidates into the voxels, parallel over blocks
+    let cos_max = params.cos_max;
+    grid.blocks_mut()
+        .par_iter_mut()
+        .enumerate()
+        .for_each(|(bi, block)| {
+            let ci = task_of_block[bi];
+            if ci == u32::MAX {
+                return;
+            }
+            for &(li, c) in &cands[ci as usize].1 {
+                fuse_voxel(&mut block[li as usize], c, dmax, cos_max);
+            }
+        });
+    Ok(report)
+}
+
+#[inline]
+fn fuse_voxel(v: &mut Voxel, c: Cand, dmax: f64, cos_max: f64) {
+    if v.w <= 0.0 {
+        *v = Voxel {
+            d: c.d as f32,
+            w: c.w as f32,
+            n: encode_normal(c.n),
+        };
+        return;
+    }
+    let (sd, sw) = (v.d as f64, v.w as f64);
+    let sn = decode_normal(v.n);
+    if (sd - c.d).abs() <= dmax && sn.dot(c.n) >= cos_max {
+        let w = sw + c.w;
+        v.d = ((sd * sw + c.d * c.w) / w) as f32;
+        v.w = w as f32;
+        v.n = encode_normal(sn * sw + c.n * c.w);
+    } else if c.d.abs() < sd.abs() {
+        *v = Voxel {
+            d: c.d as f32,
+            w: c.w as f32,
+            n: encode_normal(c.n),
+        };
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn taper_is_zero_on_the_boundary_and_one_inside() {
+        // a 5×5 vertex grid of unit spacing
+        let mut v = Vec::new();
+        for y in 0..5 {
+            for x in 0..5 {
+                v.push([x as f32, y as f32, 0.0]);
+            }
+        }
+        let mut f = Vec::new();
+        for y in 0..4u32 {
+            for x in 0..4u32 {
+                let a = y * 5 + x;
+                f.push([a, a + 1, a + 6]);
+                f.push([a, a + 6, a + 5]);
+            }
+        }
+        let t = boundary_taper(&v, &f, 2.0);
+        assert_eq!(t[0], 0.0);
+        assert_eq!(t[6], 0.5);
+        assert_eq!(t[12], 1.0);
+    }
+
+    #[test]
+    fn nearer_disagreeing_surface_wins_and_agreeing_ones_average() {
+        let mut v = Voxel::default();
+        let up = DVec3::Z;
+        fuse_voxel(
+            &mut v,
+            Cand {
+                d: 0.2,
+                w: 1.0,
+                n: up,
+            },
+            1.0,
+            0.5,
+        );
+        fuse_voxel(
+            &mut v,
+            Cand {
+                d: 0.4,
+                w: 1.0,
+                n: up,
+            },
+            1.0,
+            0.5,
+        );
+        assert!((v.d - 0.3).abs() < 1e-6 && v.w == 2.0);
+        // the other side of a thin plate: opposite normal, farther → ignored
+        fuse_voxel(
+            &mut v,
+            Cand {
+                d: -0.5,
+                w: 5.0,
+                n: -up,
+            },
+            1.0,
+            0.5,
+        );
+        assert!((v.d - 0.3).abs() < 1e-6 && v.w == 2.0);
+        // nearer and disagreeing → replaces
+        fuse_voxel(
+            &mut v,
+            Cand {
+                d: -0.1,
+                w: 1.0,
+                n: -up,
+            },
+            1.0,
+            0.5,
+        );
+        assert!((v.d + 0.1).abs() < 1e-6 && v.w == 1.0);
+    }
+}

@@ -1,0 +1,350 @@
+//! Geometric fusion of overlapping mesh patches into one mesh (SPEC §3).
+//!
+//! [`Fusion`] is the incremental volume: [`Fusion::integrate`] adds a patch
+//! ([`integrate`]), [`Fusion::extract_mesh`] polygonises the fused zero level
+//! ([`marching_cubes`]). Storage is the sparse block grid of [`sparse_grid`].
+
+pub mod integrate;
+pub mod marching_cubes;
+pub mod mc_tables;
+pub mod sparse_grid;
+
+pub use integrate::{FusionParams, IntegrateReport, Patch};
+pub use sparse_grid::{GridStats, SparseGrid};
+
+use crate::error::{Error, Result};
+use crate::mesh::TriMesh;
+
+/// Default envelope in voxel lengths, when neither `d_max` nor σ is given.
+pub const DEFAULT_DMAX_VOXELS: f64 = 4.0;
+/// Default envelope in units of σ when σ is known (`d_max = max(4h, 3σ)`).
+pub const DEFAULT_DMAX_SIGMAS: f64 = 3.0;
+/// Weights taper to zero over this many voxel lengths towards patch boundaries.
+pub const TAPER_VOXELS: f64 = 3.0;
+
+/// An incremental fusion volume.
+#[derive(Debug, Clone)]
+pub struct Fusion {
+    grid: SparseGrid,
+    voxel_size: f64,
+    d_max: Option<f64>,
+    cos_max: f64,
+    patches: usize,
+    triangles: u64,
+    bounds: Option<([f64; 3], [f64; 3])>,
+}
+
+/// Statistics of a fusion volume.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FusionStats {
+    /// grid occupancy and memory
+    pub grid: GridStats,
+    /// patches integrated
+    pub patches: usize,
+    /// triangles integrated
+    pub triangles: u64,
+    /// the envelope in use (None until fixed by the first patch)
+    pub d_max: Option<f64>,
+}
+
+impl Fusion {
+    /// A volume with voxel size `h`, envelope `d_max` (None: `max(4h, 3σ)`, fixed at
+    /// the first patch) and orientation threshold `cos θ_max = normal_agreement`.
+    pub fn new(voxel_size: f64, d_max: Option<f64>, normal_agreement: f64) -> Result<Self> {
+        if !(voxel_size > 0.0 && voxel_size.is_finite()) {
+            return Err(Error::invalid(format!(
+                "voxel_size must be a positive number, got {voxel_size}"
+            )));
+        }
+        if let Some(d) = d_max {
+            if !(d > 0.0 && d.is_finite()) {
+                return Err(Error::invalid(format!(
+                    "d_max must be a positive number, got {d}"
+                )));
+            }
+            if d < voxel_size {
+                return Err(Error::invalid(format!(
+                    "d_max {d} is smaller than the voxel size {voxel_size}: the envelope \
+                     would miss voxels and leave holes; use d_max ≥ 2 × voxel size"
+                )));
+            }
+        }
+        if !(-1.0..=1.0).contains(&normal_agreement) {
+            return Err(Error::invalid(format!(
+                "normal_agreement is cos θ_max and must lie in [-1, 1], got {normal_agreement}"
+            )));
+        }
+        Ok(Fusion {
+            grid: SparseGrid::new(),
+            voxel_size,
+            d_max,
+            cos_max: normal_agreement,
+            patches: 0,
+            triangles: 0,
+            bounds: None,
+        })
+    }
+
+    /// The voxel size.
+    pub fn voxel_size(&self) -> f64 {
+        self.voxel_size
+    }
+
+    /// The envelope in use, once fixed.
+    pub fn d_max(&self) -> Option<f64> {
+        self.d_max
+    }
+
+    /// The grid.
+    pub fn grid(&self) -> &SparseGrid {
+        &self.grid
+    }
+
+    /// Integrate one patch: positions `#V × 3`, faces `#F × 3` (normals facing the
+    /// sensor / outward), measurement error `sigma` (weight `1/σ²`), optional
+    /// per-vertex confidence `#V`.
+    pub fn integrate(
+        &mut self,
+        vertices: &[[f32; 3]],
+        faces: &[[u32; 3]],
+        sigma: Option<f64>,
+        confidence: Option<&[f32]>,
+    ) -> Result<IntegrateReport> {
+        if let Some(s) = sigma {
+            if !(s > 0.0 && s.is_finite()) {
+                return Err(Error::invalid(format!(
+                    "sigma must be a positive number, got {s}"
+                )));
+            }
+        }
+        let h = self.voxel_size;
+        let d_max = *self.d_max.get_or_insert_with(|| {
+            (DEFAULT_DMAX_VOXELS * h).max(sigma.map_or(0.0, |s| DEFAULT_DMAX_SIGMAS * s))
+        });
+        let params = FusionParams {
+            voxel_size: h,
+            d_max,
+            cos_max: self.cos_max,
+            taper: TAPER_VOXELS * h,
+        };
+        let weight = sigma.map_or(1.0, |s| 1.0 / (s * s));
+        let patch = Patch {
+            vertices,
+            faces,
+            weight,
+            confidence,
+        };
+        let rep = integrate::integrate_patch(&mut self.grid, &params, &patch)?;
+        self.patches += 1;
+        self.triangles += faces.len() as u64;
+        for v in vertices {
+            let (lo, hi) = self
+                .bounds
+                .get_or_insert(([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]));
+            for k in 0..3 {
+                lo[k] = lo[k].min(v[k] as f64);
+                hi[k] = hi[k].max(v[k] as f64);
+            }
+        }
+        Ok(rep)
+    }
+
+    /// Polygonise the fused surface (SPEC §3 step 4): cubes whose eight corners all
+    /// have weight > `min_weight`. Errors explain why no surface came out.
+    pub fn extract_mesh(&self, min_weight: f64) -> Result<TriMesh> {
+        if !(min_weight >= 0.0 && min_weight.is_finite()) {
+            return Err(Error::invalid(format!(
+                "min_weight must be a number ≥ 0, got {min_weight}"
+            )));
+        }
+        let extent = self
+            .bounds
+            .map(|(lo, hi)| (0..3).map(|k| hi[k] - lo[k]).fold(0.0, f64::max));
+        let Some(extent) = extent else {
+            return Err(Error::Empty {
+                what: "fusion volume (no patch with vertices was integrated)".into(),
+            });
+        };
+        let h = self.voxel_size;
+        if self.grid.stats().observed_voxels == 0 {
+            let why = if h > 0.5 * extent {
+                format!("voxel size {h} exceeds the data's extent {extent:.6}")
+            } else {
+                "the patches may have no triangles, or only zero-weight ones (every \
+                 vertex on a patch boundary)"
+                    .to_string()
+            };
+            return Err(Error::invalid(format!(
+                "no voxel lies within d_max = {} of any triangle: {why}",
+                self.d_max.unwrap_or(0.0)
+            )));
+        }
+        let (v, f) = marching_cubes::marching_cubes(&self.grid, h, min_weight as f32);
+        if f.is_empty() && h > 0.5 * extent {
+            return Err(Error::invalid(format!(
+                "no fully observed voxel cube crosses the surface: voxel size {h} exceeds \
+                 the data's extent {extent:.6}; use a voxel size well below the extent"
+            )));
+        }
+        if f.is_empty() {
+            return Err(Error::invalid(format!(
+                "the fused volume has observed voxels but no fully observed cube crosses \
+                 the surface (voxel size {h}, data extent {extent:.6}, min_weight \
+                 {min_weight}): use a smaller voxel size, more overlap, or a lower \
+                 min_weight"
+            )));
+        }
+        TriMesh::new(v, f)
+    }
+
+    /// Occupancy, memory and counts.
+    pub fn stats(&self) -> FusionStats {
+        FusionStats {
+            grid: self.grid.stats(),
+            patches: self.patches,
+            triangles: self.triangles,
+            d_max: self.d_max,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::Topology;
+
+    /// An orthographic range patch of the unit sphere seen from direction `dir`,
+    /// `n × n` samples, radial noise from a hash (amplitude `noise`).
+    pub(crate) fn sphere_view(
+        dir: [f64; 3],
+        n: usize,
+        noise: f64,
+    ) -> (Vec<[f32; 3]>, Vec<[u32; 3]>) {
+        use crate::math::DVec3;
+        let w = DVec3::from(dir).normalize();
+        let u = w.any_orthonormal_vector();
+        let v = w.cross(u);
+        let mut idx = vec![u32::MAX; n * n];
+        let mut pts = Vec::new();
+        let mut s = 0x9e37_79b9u64 ^ (dir[0].to_bits() >> 3);
+        for r in 0..n {
+            for c in 0..n {
+                let a = (c as f64 + 0.5) / n as f64 * 2.2 - 1.1;
+                let b = (r as f64 + 0.5) / n as f64 * 2.2 - 1.1;
+                let q = a * a + b * b;
+                if q >= 0.97 {
+                    continue;
+                }
+                s = s
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                let e = ((s >> 33) as f64 / (1u64 << 31) as f64 - 0.5) * 2.0 * noise;
+                let p = u * a + v * b + w * ((1.0 - q).sqrt() + e);
+                idx[r * n + c] = pts.len() as u32;
+                pts.push([p.x as f32, p.y as f32, p.z as f32]);
+            }
+        }
+        let mut faces = Vec::new();
+        for r in 0..n - 1 {
+            for c in 0..n - 1 {
+                let (a, b, cc, d) = (
+                    idx[r * n + c],
+                    idx[r * n + c + 1],
+                    idx[(r + 1) * n + c + 1],
+                    idx[(r + 1) * n + c],
+                );
+                if a != u32::MAX && b != u32::MAX && cc != u32::MAX {
+                    faces.push([a, b, cc]);
+                }
+                if a != u32::MAX && cc != u32::MAX && d != u32::MAX {
+                    faces.push([a, cc, d]);
+                }
+            }
+        }
+        (pts, faces)
+    }
+
+    fn views() -> Vec<[f64; 3]> {
+        let mut out = Vec::new();
+        for s in [-1.0, 1.0] {
+            out.push([s, 0.0, 0.0]);
+            out.push([0.0, s, 0.0]);
+            out.push([0.0, 0.0, s]);
+            for t in [-1.0, 1.0] {
+                for q in [-1.0, 1.0] {
+                    out.push([s, t, q]);
+                }
+            }
+        }
+        out.truncate(14);
+        out
+    }
+
+    fn fuse_sphere() -> TriMesh {
+        let mut f = Fusion::new(0.05, None, 0.5).unwrap();
+        for d in views() {
+            let (v, fc) = sphere_view(d, 48, 0.005);
+            f.integrate(&v, &fc, None, None).unwrap();
+        }
+        f.extract_mesh(0.0).unwrap()
+    }
+
+    #[test]
+    fn fused_sphere_is_watertight_and_near_the_surface() {
+        let m = fuse_sphere();
+        let t = Topology::new(m.n_vertices(), m.faces());
+        assert!(t.is_watertight(), "{} boundary edges", t.boundary_edges);
+        assert!(t.is_consistently_oriented());
+        assert_eq!(t.components, 1);
+        assert!(m.signed_volume() > 0.0);
+        let rms = (m
+            .vertices()
+            .iter()
+            .map(|p| {
+                let r = (p[0] as f64).hypot(p[1] as f64).hypot(p[2] as f64);
+                (r - 1.0).powi(2)
+            })
+            .sum::<f64>()
+            / m.n_vertices() as f64)
+            .sqrt();
+        assert!(rms < 0.005, "rms {rms}");
+    }
+
+    #[test]
+    fn one_thread_and_two_give_identical_bytes() {
+        let one = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap()
+            .install(fuse_sphere);
+        let two = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap()
+            .install(fuse_sphere);
+        assert_eq!(one, two);
+    }
+
+    #[test]
+    fn a_lone_view_stays_open_and_bad_input_is_explained() {
+        let mut f = Fusion::new(0.05, None, 0.5).unwrap();
+        let (v, fc) = sphere_view([0.0, 0.0, 1.0], 48, 0.0);
+        f.integrate(&v, &fc, None, None).unwrap();
+        let m = f.extract_mesh(0.0).unwrap();
+        let t = Topology::new(m.n_vertices(), m.faces());
+        assert_eq!(t.boundary_loops.len(), 1);
+        assert!(
+            m.vertices().iter().all(|p| p[2] > 0.0),
+            "no invented surface behind"
+        );
+
+        let mut f = Fusion::new(10.0, None, 0.5).unwrap();
+        f.integrate(&v, &fc, None, None).unwrap();
+        let e = f.extract_mesh(0.0).unwrap_err().to_string();
+        assert!(e.contains("exceeds the data's extent"), "{e}");
+        assert!(Fusion::new(-1.0, None, 0.5).is_err());
+        assert!(Fusion::new(1.0, None, 2.0).is_err());
+        let mut f = Fusion::new(0.05, None, 0.5).unwrap();
+        assert!(f.integrate(&v, &[[0, 1, 999_999]], None, None).is_err());
+    }
+}
