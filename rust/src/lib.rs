@@ -19,6 +19,7 @@ pub mod geometry;
 pub mod io;
 pub mod math;
 pub mod mesh;
+pub mod simplify;
 pub mod spatial;
 
 #[cfg(feature = "python")]
