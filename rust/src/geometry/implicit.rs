@@ -16,7 +16,10 @@
 use rayon::prelude::*;
 
 use crate::error::{Error, Result};
+use crate::fusion::marching_cubes::marching_cubes;
+use crate::fusion::sparse_grid::{block_key, local_index, SparseGrid, Voxel, BLOCK};
 use crate::math::DVec3;
+use crate::mesh::TriMesh;
 
 /// A tapered capsule from `a` (radius `ra`) to `b` (radius `rb`).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -159,6 +162,62 @@ pub fn sample(
     Ok(out)
 }
 
+/// Polygonise the zero level of a field sampled on `grid` (x fastest, as [`sample`]
+/// returns it; negative inside) with the sparse Marching Cubes of the fusion module:
+/// only a narrow band of samples (|f| < 3 spacings) is stored, faces are oriented
+/// outward (towards positive values) and vertices welded. A closed zero level inside
+/// the grid gives a watertight mesh.
+pub fn polygonise(values: &[f32], grid: &Grid) -> Result<TriMesh> {
+    let [nx, ny, nz] = grid.dims;
+    if values.len() != nx * ny * nz {
+        return Err(Error::Shape {
+            what: "field".into(),
+            expected: format!("{nx}×{ny}×{nz} = {} samples", nx * ny * nz),
+            got: format!("{} samples", values.len()),
+        });
+    }
+    if let Some(i) = values.iter().position(|v| !v.is_finite()) {
+        return Err(Error::NonFinite {
+            what: "field".into(),
+            row: i,
+        });
+    }
+    if !(grid.spacing.is_finite() && grid.spacing > 0.0) {
+        return Err(Error::invalid(format!(
+            "grid spacing must be positive, got {}",
+            grid.spacing
+        )));
+    }
+    let h = grid.spacing;
+    let band = (3.0 * h) as f32;
+    let mut g = SparseGrid::new();
+    for z in 0..nz {
+        for y in 0..ny {
+            for x in 0..nx {
+                let v = values[x + nx * (y + ny * z)];
+                if v.abs() >= band {
+                    continue;
+                }
+                let (xi, yi, zi) = (x as i64, y as i64, z as i64);
+                let b = g.get_or_insert(block_key([xi / BLOCK, yi / BLOCK, zi / BLOCK]));
+                g.blocks_mut()[b as usize][local_index(xi % BLOCK, yi % BLOCK, zi % BLOCK)] =
+                    Voxel {
+                        d: v,
+                        w: 1.0,
+                        n: [0, 0],
+                    };
+            }
+        }
+    }
+    let (mut vertices, faces) = marching_cubes(&g, h, 0.5);
+    for p in &mut vertices {
+        for k in 0..3 {
+            p[k] = (p[k] as f64 + grid.origin[k]) as f32;
+        }
+    }
+    TriMesh::new(vertices, faces)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -194,6 +253,35 @@ mod tests {
         let hard = field(p, &[c1, c2], 0.0, None);
         let soft = field(p, &[c1, c2], 0.2, None);
         assert!(soft <= hard);
+    }
+
+    #[test]
+    fn polygonised_capsule_is_closed_and_outward() {
+        let c = Capsule {
+            a: [0.0, 0.0, 0.0],
+            b: [0.0, 1.0, 0.0],
+            ra: 0.3,
+            rb: 0.2,
+        };
+        let g = Grid {
+            origin: [-0.5, -0.5, -0.5],
+            spacing: 0.04,
+            dims: [26, 51, 26],
+        };
+        let v = sample(&[c], 0.0, None, &g).unwrap();
+        let m = polygonise(&v, &g).unwrap();
+        let t = crate::mesh::Topology::new(m.n_vertices(), m.faces());
+        assert!(t.is_watertight() && t.is_consistently_oriented(), "{t:?}");
+        assert_eq!(t.components, 1);
+        // volume of the tapered capsule: frustum + two half spheres
+        let (r1, r2, l) = (0.3f64, 0.2f64, 1.0f64);
+        let vol = std::f64::consts::PI * l * (r1 * r1 + r1 * r2 + r2 * r2) / 3.0
+            + 2.0 / 3.0 * std::f64::consts::PI * (r1.powi(3) + r2.powi(3));
+        assert!(
+            (m.signed_volume() / vol - 1.0).abs() < 0.05,
+            "{}",
+            m.signed_volume()
+        );
     }
 
     #[test]

@@ -1,11 +1,12 @@
 //! Binding of [`crate::geometry::implicit`]: sample a capsule body on a grid.
 
 use numpy::ndarray::Array3;
-use numpy::{IntoPyArray, PyArray3};
+use numpy::{IntoPyArray, PyArray3, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 
 use super::arrays::f64_rows;
 use super::detach::run;
+use super::mesh::PyTriMesh;
 use crate::geometry::implicit::{sample, Capsule, Grid, Relief};
 
 /// sample_capsules(a (k,3), b (k,3), radii (k,2), origin, spacing, dims, blend=0.0,
@@ -58,4 +59,36 @@ pub fn sample_capsules<'py>(
     let v = run(py, move || sample(&caps, blend, relief, &grid))?;
     let arr = Array3::from_shape_vec((dims[2], dims[1], dims[0]), v).expect("sized by sample");
     Ok(arr.into_pyarray(py))
+}
+
+/// polygonise(field (nz, ny, nx) float32, origin, spacing) -> TriMesh
+///
+/// The zero level of a sampled scalar field (negative inside), by the sparse
+/// Marching Cubes of the fusion module: welded, outward-oriented, watertight when the
+/// level set is closed inside the grid. Sample `[z, y, x]` is at
+/// `origin + spacing·(x, y, z)`.
+#[pyfunction]
+pub fn polygonise(
+    py: Python<'_>,
+    field: &Bound<'_, PyAny>,
+    origin: [f64; 3],
+    spacing: f64,
+) -> PyResult<PyTriMesh> {
+    super::arrays::c_order(field, "field")?;
+    let arr = field.cast::<PyArray3<f32>>().map_err(|_| {
+        pyo3::exceptions::PyTypeError::new_err(
+            "field must be a C-contiguous (nz, ny, nx) float32 numpy array. \
+             Fix: np.ascontiguousarray(field, dtype=np.float32)",
+        )
+    })?;
+    let shape = arr.shape().to_vec();
+    let values = arr.readonly().as_slice()?.to_vec();
+    let grid = Grid {
+        origin,
+        spacing,
+        dims: [shape[2], shape[1], shape[0]],
+    };
+    Ok(PyTriMesh::wrap(run(py, move || {
+        crate::geometry::implicit::polygonise(&values, &grid)
+    })?))
 }

@@ -1,0 +1,2 @@
+"""The scan-to-rig and animation pipeline: library models, fitting, the layered
+model bundle, and the build / animate / demo steps."""
