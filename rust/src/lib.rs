@@ -14,11 +14,13 @@
 //! outputs and combined in a fixed order so that any thread count gives the same bytes.
 
 pub mod error;
+pub mod fusion;
 pub mod geometry;
 pub mod io;
 pub mod math;
 pub mod mesh;
 pub mod render;
+pub mod simplify;
 pub mod spatial;
 
 #[cfg(feature = "python")]

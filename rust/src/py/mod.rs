@@ -5,8 +5,11 @@
 mod arrays;
 mod detach;
 mod errors;
+mod implicit;
+mod io;
 mod mesh;
 mod render;
+mod spatial;
 
 use pyo3::prelude::*;
 
@@ -17,6 +20,8 @@ mod _core {
     use super::errors::{FormatError, InvalidInputError, LayeranimError};
     #[pymodule_export]
     use super::mesh::PyTriMesh;
+    #[pymodule_export]
+    use super::spatial::PyAabbTree;
 
     use pyo3::prelude::*;
 
@@ -26,6 +31,10 @@ mod _core {
         m.add_function(wrap_pyfunction!(super::mesh::triangulate_range_grid, m)?)?;
         m.add_function(wrap_pyfunction!(super::render::render, m)?)?;
         m.add_function(wrap_pyfunction!(super::render::fit_camera, m)?)?;
+        m.add_function(wrap_pyfunction!(super::implicit::sample_capsules, m)?)?;
+        m.add_function(wrap_pyfunction!(super::implicit::polygonise, m)?)?;
+        m.add_function(wrap_pyfunction!(super::io::obj_load, m)?)?;
+        m.add_function(wrap_pyfunction!(super::io::obj_dumps, m)?)?;
         Ok(())
     }
 }
