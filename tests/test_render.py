@@ -11,8 +11,6 @@ from tests.conftest import need
 import layeranim_rs as la
 from layeranim_rs import render as R
 from layeranim_rs.cli import main
-from layeranim_rs.commands import render as render_cmd
-from objtext import read_ascii_ply, read_obj
 
 CUBE = ([-1.0, -1.0, -1.0], [1.0, 1.0, 1.0])
 WHITE = (255, 255, 255, 255)
@@ -137,7 +135,7 @@ def cube_triangle_labels(v: np.ndarray) -> np.ndarray:
 
 
 def test_fig9_bunny_on_a_cube_shows_twelve_colours(shared_data):
-    bunny = read_ascii_ply(need(shared_data / "bunny_reference" / "bun_zipper_res2.ply"))
+    bunny = la.load_mesh(need(shared_data / "bunny_reference" / "bun_zipper_res2.ply"))
     labels = cube_triangle_labels(np.asarray(bunny.vertices, np.float64))
     assert set(labels.tolist()) == set(range(12))
     colors = R.control_triangle_colors(bunny, labels)
@@ -179,7 +177,7 @@ def test_render_frames_uses_one_camera_for_all_frames():
 
 
 def test_spot_textured_render(shared_data):
-    spot = read_obj(need(shared_data / "spot" / "spot_triangulated.obj"))
+    spot = la.load_mesh(need(shared_data / "spot" / "spot_triangulated.obj"))
     tex = shared_data / "spot" / "spot_texture.png"
     img = R.render_image(spot, view=(-145, 18), size=(200, 150), texture=tex)
     body = img[..., :3][(img[..., :3] != R.BACKGROUND[:3]).any(-1)]
@@ -201,12 +199,22 @@ def test_bad_arguments_raise():
         R.parse_size("big")
 
 
-def test_cli_render_views_and_motion_sheet(tmp_path, monkeypatch, capsys):
-    m = sphere()
-    monkeypatch.setattr(render_cmd, "load_mesh", lambda p: m)
+def test_cli_render_views_and_motion_sheet(tmp_path, capsys):
+    la.save_mesh(sphere(), tmp_path / "x.ply")
     out = tmp_path / "s.png"
     assert (
-        main(["render", "x.ply", "--view", "front,side,top", "--size", "64x48", "-o", str(out)])
+        main(
+            [
+                "render",
+                str(tmp_path / "x.ply"),
+                "--view",
+                "front,side,top",
+                "--size",
+                "64x48",
+                "-o",
+                str(out),
+            ]
+        )
         == 0
     )
     from PIL import Image
@@ -221,10 +229,45 @@ def test_cli_render_views_and_motion_sheet(tmp_path, monkeypatch, capsys):
     mp = tmp_path / "m.json"
     mp.write_text(__import__("json").dumps(motion))
     out2 = tmp_path / "m.png"
-    argv = ["render", "x.ply", "--motion", str(mp), "--frames", "0:4:2", "-o", str(out2)]
+    argv = [
+        "render",
+        str(tmp_path / "x.ply"),
+        "--motion",
+        str(mp),
+        "--frames",
+        "0:4:2",
+        "-o",
+        str(out2),
+    ]
     assert main([*argv, "--size", "50x40", "--color-by", "normal"]) == 0
     with Image.open(out2) as im:
         assert im.size == (6 + 2 * 56, 6 + 40 + 18 + 6)
     assert "2 frames" in capsys.readouterr().out
-    assert main(["render", "x.ply", "--color-by", "attribute", "nope", "-o", str(out)]) == 1
+    assert (
+        main(["render", str(tmp_path / "x.ply"), "--color-by", "attribute", "nope", "-o", str(out)])
+        == 1
+    )
     assert "no vertex attribute" in capsys.readouterr().err
+
+
+def test_cli_render_real_data_textured_and_by_confidence(shared_data, tmp_path):
+    from PIL import Image
+
+    spot = need(shared_data / "spot" / "spot_triangulated.obj")
+    tex = shared_data / "spot" / "spot_texture.png"
+    out = tmp_path / "spot.png"
+    argv = ["render", str(spot), "--texture", str(tex), "--view=-145,18", "--perspective"]
+    assert main([*argv, "--size", "160x120", "-o", str(out)]) == 0
+    with Image.open(out) as im:
+        px = np.asarray(im.convert("RGB")).reshape(-1, 3)
+    assert (px.max(1) < 80).sum() > 50, "the texture's black patches show"
+    bunny = need(shared_data / "bunny_reference" / "bun_zipper_res4.ply")
+    out2 = tmp_path / "conf.png"
+    argv = ["render", str(bunny), "--color-by", "attribute", "confidence", "--shading", "unlit"]
+    assert main([*argv, "--size", "120x120", "--supersample", "1", "-o", str(out2)]) == 0
+    with Image.open(out2) as im:
+        px = {tuple(p) for p in np.asarray(im.convert("RGB")).reshape(-1, 3)}
+    assert len(px - {R.BACKGROUND[:3]}) > 20, "many confidence levels"
+    body = np.array(sorted(px - {R.BACKGROUND[:3]}))
+    # both halves of the ramp appear: low confidence (blue-purple) and high (green-yellow)
+    assert (body[:, 1] < 110).any() and (body[:, 1] > 170).any()

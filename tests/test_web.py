@@ -359,3 +359,101 @@ def test_viewer_plays_scrubs_and_toggles(browser):
         d.find_element("id", "play").click()
         wait_for(d, "return window.LA_STATE.frame !== 17")
         assert console_errors(d) == []
+
+
+# ------------------------------------------------------------- the commands
+
+
+def _serve_cli(argv: list[str]) -> Iterator[tuple[str, Any]]:
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    p = subprocess.Popen(
+        [sys.executable, "-m", "layeranim_rs", *argv, "--no-browser"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
+    try:
+        url = None
+        assert p.stdout is not None
+        for line in p.stdout:
+            if "open http://" in line:
+                url = line.split("open ", 1)[1].strip()
+                break
+        assert url, p.stderr.read() if p.stderr else "no URL printed"
+        yield url, p
+        p.send_signal(signal.SIGINT)  # Ctrl-C
+        out, _ = p.communicate(timeout=20)
+        assert p.returncode == 0
+        assert "stopped" in out
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+
+
+def _get(url: str) -> tuple[int, bytes]:
+    import urllib.error
+    import urllib.request
+
+    try:
+        with urllib.request.urlopen(url, timeout=10) as r:
+            return r.status, r.read()
+    except urllib.error.HTTPError as e:
+        return e.code, e.read()
+
+
+def test_fit_command_serves_prints_url_and_stops_on_ctrl_c(tmp_path):
+    la.save_mesh(box_mesh(), tmp_path / "box.ply")
+    (tmp_path / "s.json").write_text(json.dumps(SKELETON))
+    argv = ["fit", str(tmp_path / "box.ply"), "--skeleton", str(tmp_path / "s.json")]
+    for url, _ in _serve_cli([*argv, "-o", str(tmp_path / "out.json")]):
+        assert url.startswith("http://127.0.0.1:") and url.endswith("/fit.html")
+        status, page = _get(url)
+        assert status == 200 and b"layeranim fit" in page
+        base = url.rsplit("/", 1)[0]
+        assert json.loads(_get(base + "/api/skeleton")[1]) == SKELETON
+        assert _get(url.replace("/t/", "/x/"))[0] == 403
+
+
+def test_fit_command_starts_from_the_automatic_fit(tmp_path):
+    from layeranim_rs.cli import build_parser
+    from layeranim_rs.commands.fit import build_session
+
+    # a capsule-like rod along y, radius 0.2, from y = -1 to 1
+    th, y = np.meshgrid(np.linspace(0, 2 * np.pi, 24, endpoint=False), np.linspace(-1, 1, 30))
+    v = np.stack([0.2 * np.cos(th), y, 0.2 * np.sin(th)], -1).reshape(-1, 3).astype(np.float32)
+    f = [
+        t
+        for i in range(29)
+        for j in range(24)
+        for t in (
+            [i * 24 + j, (i + 1) * 24 + j, i * 24 + (j + 1) % 24],
+            [i * 24 + (j + 1) % 24, (i + 1) * 24 + j, (i + 1) * 24 + (j + 1) % 24],
+        )
+    ]
+    la.save_mesh(la.TriMesh(v, np.array(f, np.uint32)), tmp_path / "rod.ply")
+    args = build_parser().parse_args(["fit", str(tmp_path / "rod.ply"), "--template", "chain"])
+    s = build_session(args)
+    assert s.save_to == tmp_path / "rod.skeleton.json"
+    pos = np.asarray(s.skeleton["positions"])
+    assert len(pos) >= 3
+    assert (np.abs(pos[:, [0, 2]]) < 0.2).all(), "the chain runs inside the rod"
+    assert np.ptp(pos[:, 1]) > 1.0, "along its length"
+
+
+def test_view_command_serves_the_motion(tmp_path):
+    la.save_mesh(box_mesh(), tmp_path / "box.ply")
+    (tmp_path / "m.json").write_text(json.dumps(motion(5)))
+    for url, _ in _serve_cli(
+        ["view", str(tmp_path / "box.ply"), "--motion", str(tmp_path / "m.json")]
+    ):
+        assert url.endswith("/view.html")
+        base = url.rsplit("/", 1)[0]
+        m = json.loads(_get(base + "/api/motion")[1])
+        assert m["fps"] == 20.0 and len(m["frames"]) == 5

@@ -106,7 +106,6 @@ def polygonise(
     origin: tuple[float, float, float] | list[float],
     spacing: float,
 ) -> TriMesh: ...
-
 def render(
     mesh: TriMesh,
     width: int = 512,

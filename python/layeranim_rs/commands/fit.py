@@ -18,13 +18,20 @@ def register(sub: Any) -> None:
             "Serve a local web page (127.0.0.1 only, with a random token in the URL) "
             "showing MESH (and the control model) from the front and the side, with the "
             "skeleton's joints draggable and listed in hierarchy order; Save writes the "
-            "skeleton as JSON. Without --skeleton, a chain along the mesh's longest axis "
-            "is the starting point. Ctrl-C stops the server."
+            "skeleton as JSON. Without --skeleton, the automatic fit of a library "
+            "template (--template) is the starting point. Ctrl-C stops the server."
         ),
     )
     p.add_argument("mesh", metavar="MESH", help="high-res mesh file")
     p.add_argument("--control", metavar="C", help="control model mesh file")
     p.add_argument("--skeleton", metavar="S.json", help="skeleton to start from (simple JSON)")
+    p.add_argument(
+        "--template",
+        choices=["biped", "quadruped", "chain"],
+        default="biped",
+        help="library skeleton placed automatically when there is no --skeleton",
+    )
+    p.add_argument("--up", choices=["x", "y", "z"], default="y", help="the scan's up axis")
     p.add_argument(
         "-o",
         "--output",
@@ -37,19 +44,46 @@ def register(sub: Any) -> None:
     p.set_defaults(run=run)
 
 
-def run(args: argparse.Namespace) -> int:
+def automatic_skeleton(mesh: Any, kind: str, up: str = "y") -> dict[str, Any]:
+    """The automatic initial placement (SPEC §9) of the library template ``kind``
+    inside ``mesh``, as the simple skeleton the page edits."""
+    from layeranim_rs.pipeline.fit import fit_template
+    from layeranim_rs.pipeline.library import template
+    from layeranim_rs.web.adapter import skeleton_to_simple
+    from layeranim_rs.web.server import initial_skeleton
+
+    try:
+        fitted, report = fit_template(template(kind), mesh.vertices, up=up)
+    except ValueError as e:
+        print(f"automatic {kind} fit impossible ({e}); starting from a chain along the mesh")
+        return initial_skeleton(mesh)
+    print(f"automatic {kind} fit: {report.summary()}")
+    return skeleton_to_simple(fitted)
+
+
+def build_session(args: argparse.Namespace) -> Any:
+    """The server session for these arguments (meshes, starting skeleton, output)."""
     from layeranim_rs.render import parse_size
     from layeranim_rs.web.adapter import load_skeleton
-    from layeranim_rs.web.server import Session, initial_skeleton, serve
+    from layeranim_rs.web.server import Session
 
     mesh = load_mesh(args.mesh)
     layers = {"high-res": mesh}
     if args.control:
         layers["control"] = load_mesh(args.control)
-    skeleton = load_skeleton(args.skeleton) if args.skeleton else initial_skeleton(mesh)
+    if args.skeleton:
+        skeleton = load_skeleton(args.skeleton)
+    else:
+        skeleton = automatic_skeleton(mesh, args.template, args.up)
     out = Path(args.output or args.skeleton or Path(args.mesh).with_suffix(".skeleton.json"))
-    session = Session(
+    return Session(
         mode="fit", layers=layers, skeleton=skeleton, save_to=out, size=parse_size(args.size)
     )
-    print(f"Save writes {out}")
+
+
+def run(args: argparse.Namespace) -> int:
+    from layeranim_rs.web.server import serve
+
+    session = build_session(args)
+    print(f"Save writes {session.save_to}")
     return serve(session, port=args.port, open_browser=not args.no_browser)
