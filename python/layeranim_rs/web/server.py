@@ -105,7 +105,12 @@ class Session:
             for i in range(0, n, max(1, n // 8)):
                 pts.append(np.asarray(f(i), dtype=np.float64).reshape(-1, 3))
         allp = np.concatenate(pts)
-        return allp.min(axis=0).tolist(), allp.max(axis=0).tolist()
+        # equal x and z extents: the front (x, y) and side (z, y) views then share one
+        # scale and one height, so a joint sits at the same row in both
+        lo, hi = allp.min(axis=0), allp.max(axis=0)
+        c, half = (lo + hi) / 2, (hi - lo) / 2
+        half[0] = half[2] = max(half[0], half[2])
+        return (c - half).tolist(), (c + half).tolist()
 
     def cameras(self) -> dict[str, dict[str, Any]]:
         lo, hi = self._bounds

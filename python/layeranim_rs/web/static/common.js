@@ -43,6 +43,17 @@ const LA = {
     return d;
   },
 
+  // joints depth-first from the roots, children in index order
+  hierarchyOrder(parents) {
+    const kids = parents.map(() => []);
+    const roots = [];
+    parents.forEach((p, i) => (p < 0 ? roots : kids[p]).push(i));
+    const out = [];
+    const visit = (i) => { out.push(i); kids[i].forEach(visit); };
+    roots.forEach(visit);
+    return out;
+  },
+
   drawSkeleton(ctx, cam, parents, positions, selected) {
     const px = positions.map((p) => LA.project(cam, p));
     ctx.lineWidth = 3;

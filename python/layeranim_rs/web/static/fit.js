@@ -40,7 +40,8 @@ function listJoints() {
   const sk = state.skeleton;
   const depth = LA.depths(sk.parents);
   ol.textContent = "";
-  sk.names.forEach((name, i) => {
+  LA.hierarchyOrder(sk.parents).forEach((i) => {
+    const name = sk.names[i];
     const li = document.createElement("li");
     li.dataset.index = String(i);
     if (i === state.selected) li.className = "sel";
