@@ -141,6 +141,12 @@ fn validate(capsules: &[Capsule], blend: f64, grid: &Grid) -> Result<()> {
 
 /// Sample the field on `grid`: `dims[0]·dims[1]·dims[2]` values, x fastest
 /// (index `x + nx·(y + ny·z)`), in f32.
+///
+/// Narrow band: the grid is visited in 8³ tiles; a tile whose centre value proves
+/// it lies farther than `3·spacing` from the surface (the field's slope is bounded
+/// by 1.5 including relief) is filled with that centre value — the sign is right,
+/// and values beyond the band are what [`polygonise`] ignores. Near the surface every
+/// sample is exact.
 pub fn sample(
     capsules: &[Capsule],
     blend: f64,
@@ -148,17 +154,65 @@ pub fn sample(
     grid: &Grid,
 ) -> Result<Vec<f32>> {
     validate(capsules, blend, grid)?;
-    let [nx, ny, _] = grid.dims;
+    let [nx, ny, nz] = grid.dims;
     let o = DVec3::from(grid.origin);
     let h = grid.spacing;
-    let mut out = vec![0.0f32; grid.dims.iter().product()];
-    out.par_chunks_mut(nx).enumerate().for_each(|(row, line)| {
-        let (y, z) = (row % ny, row / ny);
-        for (x, v) in line.iter_mut().enumerate() {
-            let p = o + DVec3::new(x as f64, y as f64, z as f64) * h;
-            *v = field(p, capsules, blend, relief) as f32;
+    const T: usize = 8;
+    let (tx, ty, tz) = (nx.div_ceil(T), ny.div_ceil(T), nz.div_ceil(T));
+    let slope = 1.5 + relief.map_or(0.0, |r| 1.4 * r.amplitude * r.frequency);
+    let band = 3.0 * h + relief.map_or(0.0, |r| 1.35 * r.amplitude);
+    // each tile row (fixed ty, tz) is one parallel task writing its own samples
+    let tiles: Vec<(usize, Vec<f32>)> = (0..ty * tz)
+        .into_par_iter()
+        .map(|row| {
+            let (j, k) = (row % ty, row / ty);
+            let (y0, z0) = (j * T, k * T);
+            let (y1, z1) = ((y0 + T).min(ny), (z0 + T).min(nz));
+            let mut buf = vec![0.0f32; nx * (y1 - y0) * (z1 - z0)];
+            for i in 0..tx {
+                let (x0, x1) = (i * T, (i * T + T).min(nx));
+                let c = o + DVec3::new(
+                    (x0 + x1 - 1) as f64,
+                    (y0 + y1 - 1) as f64,
+                    (z0 + z1 - 1) as f64,
+                ) * (0.5 * h);
+                let half = DVec3::new(
+                    (x1 - x0 - 1) as f64,
+                    (y1 - y0 - 1) as f64,
+                    (z1 - z0 - 1) as f64,
+                ) * (0.5 * h);
+                let fc = field(c, capsules, blend, relief);
+                let far = fc.abs() > slope * half.length() + band;
+                for z in z0..z1 {
+                    for y in y0..y1 {
+                        let base = nx * ((y - y0) + (y1 - y0) * (z - z0));
+                        for x in x0..x1 {
+                            buf[base + x] = if far {
+                                fc as f32
+                            } else {
+                                let p = o + DVec3::new(x as f64, y as f64, z as f64) * h;
+                                field(p, capsules, blend, relief) as f32
+                            };
+                        }
+                    }
+                }
+            }
+            (row, buf)
+        })
+        .collect();
+    let mut out = vec![0.0f32; nx * ny * nz];
+    for (row, buf) in tiles {
+        let (j, k) = (row % ty, row / ty);
+        let (y0, z0) = (j * T, k * T);
+        let (y1, z1) = ((y0 + T).min(ny), (z0 + T).min(nz));
+        for z in z0..z1 {
+            for y in y0..y1 {
+                let src = nx * ((y - y0) + (y1 - y0) * (z - z0));
+                let dst = nx * (y + ny * z);
+                out[dst..dst + nx].copy_from_slice(&buf[src..src + nx]);
+            }
         }
-    });
+    }
     Ok(out)
 }
 
@@ -282,6 +336,51 @@ mod tests {
             "{}",
             m.signed_volume()
         );
+    }
+
+    #[test]
+    fn narrow_band_is_exact_near_the_surface() {
+        let caps = [
+            Capsule {
+                a: [0.0, 0.0, 0.0],
+                b: [0.0, 1.0, 0.0],
+                ra: 0.2,
+                rb: 0.1,
+            },
+            Capsule {
+                a: [0.0, 1.0, 0.0],
+                b: [0.6, 1.1, 0.0],
+                ra: 0.1,
+                rb: 0.05,
+            },
+        ];
+        let relief = Some(Relief {
+            amplitude: 0.01,
+            frequency: 40.0,
+        });
+        let g = Grid {
+            origin: [-0.4, -0.4, -0.4],
+            spacing: 0.013,
+            dims: [83, 125, 61],
+        };
+        let v = sample(&caps, 0.05, relief, &g).unwrap();
+        let mut checked = 0;
+        for z in 0..61 {
+            for y in 0..125 {
+                for x in 0..83 {
+                    let p = DVec3::from(g.origin)
+                        + DVec3::new(x as f64, y as f64, z as f64) * g.spacing;
+                    let f = field(p, &caps, 0.05, relief) as f32;
+                    let got = v[x + 83 * (y + 125 * z)];
+                    assert_eq!(got.signum(), f.signum());
+                    if f.abs() < 3.0 * g.spacing as f32 {
+                        assert_eq!(got, f);
+                        checked += 1;
+                    }
+                }
+            }
+        }
+        assert!(checked > 1000);
     }
 
     #[test]
