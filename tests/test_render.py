@@ -271,3 +271,16 @@ def test_cli_render_real_data_textured_and_by_confidence(shared_data, tmp_path):
     body = np.array(sorted(px - {R.BACKGROUND[:3]}))
     # both halves of the ramp appear: low confidence (blue-purple) and high (green-yellow)
     assert (body[:, 1] < 110).any() and (body[:, 1] > 170).any()
+
+
+def test_face_labels_never_blend_and_segment_colours():
+    faces = np.array([[0, 1, 2], [1, 2, 3], [2, 3, 4]], np.uint32)
+    labels = np.array([5, 5, 7, 7, -1])
+    # two or three corners agree → that label; all differ → the first corner's
+    assert R.face_labels_from_vertex_labels(faces, labels).tolist() == [5, 7, 7]
+    ctrl = la.TriMesh(np.zeros((5, 3), np.float32) + np.arange(5)[:, None], faces)
+    c = R.segment_colors(ctrl, np.array([-1, -1, -1, 2, 2]))
+    assert c.shape == (3, 3) and (c[0] == 0).all() and (c[1] == 0).all()
+    assert (c[2] == R.label_colors(np.array([2]))[0]).all()
+    with pytest.raises(ValueError, match="shape"):
+        R.segment_colors(ctrl, np.array([0, 1]))
