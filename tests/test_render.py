@@ -284,3 +284,21 @@ def test_face_labels_never_blend_and_segment_colours():
     assert (c[2] == R.label_colors(np.array([2]))[0]).all()
     with pytest.raises(ValueError, match="shape"):
         R.segment_colors(ctrl, np.array([0, 1]))
+
+
+def test_cli_skeleton_on_top_or_depth_tested(tmp_path):
+    from PIL import Image
+
+    la.save_mesh(sphere(), tmp_path / "x.ply")
+    sk = tmp_path / "s.json"
+    # a segment from above the sphere, through its centre, to below it
+    sk.write_text('{"names": ["a", "b"], "parents": [-1, 0], "positions": [[0, 3, 0], [0, -3, 0]]}')
+    out = tmp_path / "o.png"
+    base = ["render", str(tmp_path / "x.ply"), "--size", "60x60", "--supersample", "1"]
+    base += ["--skeleton", str(sk), "--shading", "unlit", "-o", str(out)]
+    for hidden in (False, True):
+        assert main([*base, "--skeleton-depth-test"] if hidden else base) == 0
+        with Image.open(out) as im:
+            centre = np.asarray(im.convert("RGB"))[30, 30].tolist()
+        # the line colour (30, 30, 30) over the sphere, or the sphere's base colour
+        assert centre == ([196, 200, 210] if hidden else [30, 30, 30])

@@ -53,6 +53,11 @@ def register(sub: Any) -> None:
         help="component | normal | attribute NAME (colour instead of shading the texture)",
     )
     p.add_argument("--skeleton", metavar="S.json", help="skeleton to draw over the mesh")
+    p.add_argument(
+        "--skeleton-depth-test",
+        action="store_true",
+        help="hide the skeleton where the surface is in front (default: always on top)",
+    )
     p.add_argument("--motion", metavar="M.json", help="joint positions per frame (contact sheet)")
     p.add_argument("--frames", metavar="A:B:STEP", help="frames of the motion to show")
     p.add_argument("--perspective", action="store_true", help="perspective instead of orthographic")
@@ -151,6 +156,7 @@ def run(args: argparse.Namespace) -> int:
         "projection": "perspective" if args.perspective else "orthographic",
         "supersample": args.supersample,
         "background": parse_color(args.background) if args.background else BACKGROUND,
+        "overlay_on_top": not args.skeleton_depth_test,
     }
     if args.shading:
         opts["shading"] = args.shading
