@@ -55,7 +55,7 @@ def main() -> None:
         t = _best(lambda size=size, ss=ss: render_image(mesh, size=size, supersample=ss), 3)
         rows.append((f"1 picture {size[0]}×{size[1]}, supersample {ss}", 1, t))
     n = 36
-    joints = [[*np.asarray(skel["positions"]), 0.02 * k, 0, 0] for k in range(n)]
+    joints = [np.asarray(skel["positions"]) + np.array([0.02 * k, 0.0, 0.0]) for k in range(n)]
     for ss in (1, 2):
         t = _best(
             lambda ss=ss: render_frames(
