@@ -1,0 +1,82 @@
+"""Animate a layered model with a motion clip and write the result in formats other
+tools open: OBJ sequences, PC2 point caches beside the rest-pose OBJ (Blender's Mesh
+Cache modifier), glTF binary with morph-target animation, USD (with usd-core)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from layeranim_rs.pipeline.layered import LayeredModel
+
+FORMATS = ("obj", "pc2", "glb", "usd")
+
+
+def parse_frames(text: str | None, n: int) -> range:
+    """``A:B`` or ``A:B:STEP`` (B exclusive, Python-style, negatives from the end) →
+    a range within ``0..n``."""
+    if text is None:
+        return range(n)
+    parts = text.split(":")
+    if not 1 <= len(parts) <= 3:
+        raise ValueError(f"--frames must be A:B or A:B:STEP, got {text!r}")
+    try:
+        vals = [int(p) if p.strip() else None for p in parts]
+    except ValueError:
+        raise ValueError(f"--frames must be integers A:B[:STEP], got {text!r}") from None
+    if len(parts) == 1:
+        if vals[0] is None:
+            raise ValueError("--frames needs a number")
+        return range(vals[0], vals[0] + 1)
+    r = range(n)[slice(*vals)]
+    if len(r) == 0:
+        raise ValueError(f"--frames {text} selects no frame of the clip's {n}")
+    return r
+
+
+def export_animation(
+    model: LayeredModel,
+    motion: Any,
+    out: str | os.PathLike[str],
+    fmt: str,
+    frames: range | None = None,
+    control_only: bool = False,
+    progress: bool | None = None,
+) -> list[Path]:
+    """Deform the model through ``frames`` of ``motion`` (already on the model's
+    skeleton) and write ``fmt`` to ``out`` (a file, or a folder for ``obj``).
+    Returns the files written."""
+    from layeranim_rs.io.gltf_export import export_glb
+    from layeranim_rs.io.obj_sequence import export_obj_sequence, export_pc2_with_obj
+
+    if fmt not in FORMATS:
+        raise ValueError(f"unknown format {fmt!r}; known: {', '.join(FORMATS)}")
+    frames = frames if frames is not None else range(motion.frames)
+    mesh = model.control if control_only else model.highres
+    texture = None if control_only else model.texture
+    step = frames.step if len(frames) > 1 else 1
+    fps = motion.fps / step
+
+    def gen() -> Any:
+        for _f, c, h in model.animate(motion, frames, control_only=control_only):
+            yield (c if control_only else h).copy()
+
+    out = Path(out)
+    if fmt == "obj":
+        return export_obj_sequence(out, mesh, gen(), texture=texture, progress=progress)
+    if fmt == "pc2":
+        obj, pc2 = export_pc2_with_obj(
+            out, mesh, gen(), start_frame=float(frames.start), sample_rate=float(step),
+            texture=texture, progress=progress,
+        )
+        return [obj, pc2]
+    if fmt == "glb":
+        export_glb(out, mesh, np.stack(list(gen())), fps=fps, texture=texture, progress=progress)
+        return [out]
+    from layeranim_rs.io.usd_export import export_usd
+
+    export_usd(out, mesh, gen(), fps=fps, texture=texture)
+    return [out]

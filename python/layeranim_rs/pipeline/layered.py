@@ -1,0 +1,226 @@
+"""The layered model (SPEC §0): skeleton → control model → high-res mesh, with both
+bindings, built from a scan and a library model (or a given control model and
+skeleton), animated by motion, stored as a ``.lam`` bundle.
+
+- :func:`build` fits a library skeleton inside the high-res mesh (or takes the given
+  control model and skeleton), binds the control model to the skeleton by the
+  point-to-line mapping (SPEC §6) and the high-res mesh to the control model by the
+  point-to-surface mapping (SPEC §2.2).
+- :meth:`LayeredModel.animate` drives the skeleton with a motion clip (retargeted by
+  joint names when its skeleton differs), deforms the control model (joint-plane
+  deformer, or LBS / DQS) and the high-res mesh (SPEC §2.3), frame by frame into
+  reused buffers.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+import layeranim_rs as la
+from layeranim_rs.pipeline.fit import FitReport, fit_template
+from layeranim_rs.pipeline.library import Template, control_model, template
+
+DEFORMERS = ("joint_plane", "lbs", "dqs")
+F32 = npt.NDArray[np.float32]
+
+
+def template_skeleton(t: Template) -> Any:
+    """The :class:`layeranim_rs.Skeleton` of a library template (rest = its positions)."""
+    return la.Skeleton(list(t.names), list(t.parents), t.offsets)
+
+
+@dataclass
+class LayeredModel:
+    """The three layers and their bindings."""
+
+    highres: Any  # TriMesh
+    control: Any  # TriMesh
+    skeleton: Any  # Skeleton
+    skeleton_binding: Any  # SkeletonBinding
+    surface_binding: Any  # SurfaceBinding
+    deformer: str = "joint_plane"
+    texture: Any = None  # layeranim_rs.pipeline.bundle.Texture
+    units: str = "m"
+    provenance: dict[str, Any] = field(default_factory=dict)
+
+    def control_deformer(self) -> Any:
+        """The object whose ``deform_into(pose, out)`` moves the control model."""
+        if self.deformer == "joint_plane":
+            return self.skeleton_binding
+        if self.deformer == "lbs":
+            return la.LinearBlendSkinning.from_binding(self.skeleton_binding)
+        if self.deformer == "dqs":
+            return la.DualQuaternionSkinning.from_binding(self.skeleton_binding)
+        raise ValueError(f"unknown deformer {self.deformer!r}; known: {', '.join(DEFORMERS)}")
+
+    def prepare_motion(self, motion: Any) -> Any:
+        """``motion`` on this model's skeleton: as is when the joint names agree,
+        else retargeted through the built-in joint namings."""
+        from layeranim_rs.retarget import retarget
+
+        if list(motion.skeleton.names) == list(self.skeleton.names):
+            return motion
+        return retarget(motion, self.skeleton)
+
+    def animate(
+        self,
+        motion: Any,
+        frames: range | None = None,
+        control_only: bool = False,
+    ) -> Iterator[tuple[int, F32, F32 | None]]:
+        """Yield ``(frame, control_vertices, highres_vertices)`` for each frame (the
+        arrays are reused between frames: copy what you keep). ``motion`` must be on
+        this model's skeleton (see :meth:`prepare_motion`)."""
+        deformer = self.control_deformer()
+        cbuf = np.empty((self.control.n_vertices, 3), np.float32)
+        hbuf = None if control_only else np.empty((self.highres.n_vertices, 3), np.float32)
+        for f in frames if frames is not None else range(motion.frames):
+            deformer.deform_into(motion.pose(f), cbuf)
+            if hbuf is not None:
+                self.surface_binding.deform_into(cbuf, hbuf)
+            yield f, cbuf, hbuf
+
+    def reports(self) -> dict[str, Any]:
+        sb = self.surface_binding.report()
+        kb = self.skeleton_binding.report
+        return {"skeleton_binding": kb, "surface_binding": {k: v for k, v in sb.items()
+                                                            if k != "per_triangle"}}
+
+
+@dataclass
+class BuildReport:
+    """Timings and reports of :func:`build`."""
+
+    seconds: dict[str, float] = field(default_factory=dict)
+    fit: FitReport | None = None
+    fitted: Template | None = None
+
+
+def build(
+    highres: Any,
+    library: str | None = "biped",
+    control: Any = None,
+    skeleton: Any = None,
+    up: str = "y",
+    control_faces: int = 1500,
+    deformer: str = "joint_plane",
+    texture: Any = None,
+    log: Callable[[str], None] | None = None,
+) -> tuple[LayeredModel, BuildReport]:
+    """Build a layered model from a high-res mesh.
+
+    Either ``library`` names a generic model ("biped", "quadruped", "chain"), whose
+    skeleton is placed automatically inside ``highres`` and whose control model is
+    generated to the scan's proportions; or ``control`` and ``skeleton`` are given.
+    """
+    say = log or (lambda _m: None)
+    if deformer not in DEFORMERS:
+        raise ValueError(f"unknown deformer {deformer!r}; known: {', '.join(DEFORMERS)}")
+    rep = BuildReport()
+    t0 = time.perf_counter()
+    if control is None or skeleton is None:
+        if control is not None or skeleton is not None:
+            raise ValueError("give both a control model and a skeleton, or neither")
+        if library is None:
+            raise ValueError("give a library model name or a control model and skeleton")
+        fitted, fit = fit_template(template(library), highres.vertices, up=up)
+        rep.fit, rep.fitted = fit, fitted
+        rep.seconds["fit skeleton"] = time.perf_counter() - t0
+        say(f"fitted the {library} skeleton: {fit.summary()}")
+        t1 = time.perf_counter()
+        skeleton = template_skeleton(fitted)
+        control = control_model(fitted, target_faces=control_faces)
+        rep.seconds["control model"] = time.perf_counter() - t1
+        say(f"generated the control model: {control.n_vertices} vertices, {control.n_faces} faces")
+    t2 = time.perf_counter()
+    kb = la.SkeletonBinding.bind(control, skeleton)
+    rep.seconds["bind control → skeleton"] = time.perf_counter() - t2
+    t3 = time.perf_counter()
+    sb = la.SurfaceBinding.bind(highres, control)
+    rep.seconds["bind high-res → control"] = time.perf_counter() - t3
+    model = LayeredModel(
+        highres=highres,
+        control=control,
+        skeleton=skeleton,
+        skeleton_binding=kb,
+        surface_binding=sb,
+        deformer=deformer,
+        texture=texture,
+        provenance={"library": library if rep.fitted is not None else None, "up": up},
+    )
+    return model, rep
+
+
+# ----------------------------------------------------------------- bundle ⇄ model
+
+
+def to_bundle(model: LayeredModel, metadata: dict[str, Any] | None = None) -> Any:
+    """The model as a :class:`~layeranim_rs.pipeline.bundle.Bundle`."""
+    from layeranim_rs.io import skeleton_json
+    from layeranim_rs.pipeline.bundle import Bundle
+
+    sb = model.surface_binding
+    surface = {
+        "faces": sb.faces,
+        "alpha_beta": sb.alpha_beta,
+        "offsets": sb.offsets,
+        "fallback": sb.fallback_vertices,
+    }
+    skel = {k: np.ascontiguousarray(v) for k, v in model.skeleton_binding.parameters().items()}
+    return Bundle(
+        highres=model.highres,
+        texture=model.texture,
+        control=model.control,
+        skeleton=skeleton_json.to_object(model.skeleton, units=model.units),
+        surface_binding=surface,
+        skeleton_binding=skel,
+        deformer=model.deformer,
+        units=model.units,
+        provenance=dict(model.provenance),
+        metadata=dict(metadata or {}),
+    )
+
+
+def from_bundle(bundle: Any, path: str = "<bundle>") -> LayeredModel:
+    """Rebuild the model from a loaded bundle. The surface binding is restored from
+    its arrays; the skeleton binding is recomputed (it is deterministic) and checked
+    against the stored parameters, so a bundle whose parts disagree is rejected."""
+    from pathlib import Path
+
+    from layeranim_rs.io import skeleton_json
+
+    if bundle.control is None or bundle.skeleton is None:
+        raise la.FormatError(f"{path}: the bundle has no control model or no skeleton")
+    skeleton = skeleton_json.from_object(bundle.skeleton, Path(path), "")
+    s = bundle.surface_binding
+    try:
+        sb = la.SurfaceBinding.from_arrays(
+            bundle.control, s["faces"], s["alpha_beta"], s["offsets"], s["fallback"]
+        )
+    except KeyError as e:
+        raise la.FormatError(f"{path}: surface binding lacks the array {e}") from None
+    kb = la.SkeletonBinding.bind(bundle.control, skeleton)
+    stored = bundle.skeleton_binding
+    for k, v in kb.parameters().items():
+        if k not in stored or not np.array_equal(np.asarray(stored[k]), np.asarray(v)):
+            raise la.FormatError(
+                f"{path}: the stored skeleton binding ({k}) does not match the control model "
+                "and skeleton in the bundle"
+            )
+    return LayeredModel(
+        highres=bundle.highres,
+        control=bundle.control,
+        skeleton=skeleton,
+        skeleton_binding=kb,
+        surface_binding=sb,
+        deformer=bundle.deformer or "joint_plane",
+        texture=bundle.texture,
+        units=bundle.units,
+        provenance=dict(bundle.provenance),
+    )
