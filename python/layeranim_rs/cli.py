@@ -15,7 +15,10 @@ from layeranim_rs import LayeranimError, __version__
 
 # Sub-command modules, in the order `layeranim --help` lists them.
 _COMMANDS = [
+    "demo",
     "info",
+    "build",
+    "animate",
 ]
 
 

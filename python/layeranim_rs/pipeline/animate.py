@@ -69,8 +69,13 @@ def export_animation(
         return export_obj_sequence(out, mesh, gen(), texture=texture, progress=progress)
     if fmt == "pc2":
         obj, pc2 = export_pc2_with_obj(
-            out, mesh, gen(), start_frame=float(frames.start), sample_rate=float(step),
-            texture=texture, progress=progress,
+            out,
+            mesh,
+            gen(),
+            start_frame=float(frames.start),
+            sample_rate=float(step),
+            texture=texture,
+            progress=progress,
         )
         return [obj, pc2]
     if fmt == "glb":

@@ -28,7 +28,9 @@ def bundled(name: str) -> Path:
     return Path(str(resources.files("layeranim_rs") / "data" / name))
 
 
-def run_demo(out_dir: str | Path, log: Callable[[str], None] = print, fps: float = 30.0) -> dict[str, Any]:
+def run_demo(
+    out_dir: str | Path, log: Callable[[str], None] = print, fps: float = 30.0
+) -> dict[str, Any]:
     import layeranim_rs as la
     from layeranim_rs.fusion import decimate, fuse
     from layeranim_rs.motion import load_motion
@@ -56,8 +58,10 @@ def run_demo(out_dir: str | Path, log: Callable[[str], None] = print, fps: float
     log(f"layeranim demo → {out}/")
     with step("1. make the subject"):
         subject, truth = demo_subject()
-    log(f"     subject: {subject.n_vertices:,} vertices, {subject.n_faces:,} faces, height "
-        f"{float(np.ptp(subject.vertices[:, 1])):.2f} m")
+    log(
+        f"     subject: {subject.n_vertices:,} vertices, {subject.n_faces:,} faces, height "
+        f"{float(np.ptp(subject.vertices[:, 1])):.2f} m"
+    )
     with step("2. scan it (simulated stripe sensor)"):
         scan = simulate(subject, sweeps=48, stripes_per_sweep=160, points_per_stripe=256, seed=7)
         rec_path = out / "scan.rec"
@@ -67,8 +71,10 @@ def run_demo(out_dir: str | Path, log: Callable[[str], None] = print, fps: float
             shutil.rmtree(rec_path)
         write_recording(scan, rec_path)
         rec = Recording(rec_path)
-    log(f"     {len(rec.frames):,} stripes in {len(rec.sweeps())} sweeps, "
-        f"{scan.counts['valid']:,} points, σ = {scan.sigma * 1000:.2f} mm → {rec_path.name}/")
+    log(
+        f"     {len(rec.frames):,} stripes in {len(rec.sweeps())} sweeps, "
+        f"{scan.counts['valid']:,} points, σ = {scan.sigma * 1000:.2f} mm → {rec_path.name}/"
+    )
     with step("3. stitch stripes into patches"):
         patches = sweep_patches(rec.frames)
     n_tri = sum(p.mesh.n_faces for p in patches)
@@ -77,8 +83,10 @@ def run_demo(out_dir: str | Path, log: Callable[[str], None] = print, fps: float
         voxel = 0.006
         fused = fuse([p.mesh for p in patches], voxel_size=voxel, sigma=scan.sigma)
     topo = fused.topology()
-    log(f"     fused: {fused.n_vertices:,} vertices, {fused.n_faces:,} faces, "
-        f"{topo['components']} component(s), {len(topo['boundary_loops'])} boundary loop(s)")
+    log(
+        f"     fused: {fused.n_vertices:,} vertices, {fused.n_faces:,} faces, "
+        f"{topo['components']} component(s), {len(topo['boundary_loops'])} boundary loop(s)"
+    )
     with step("5. optimise (decimate)"):
         highres = decimate(fused, target_faces=min(fused.n_faces, 60_000))
     la.save_mesh(highres, out / "highres.ply")
@@ -86,8 +94,10 @@ def run_demo(out_dir: str | Path, log: Callable[[str], None] = print, fps: float
         model, brep = build(highres, library="biped", log=lambda m: log("     " + m))
     rep = model.reports()
     sb = rep["surface_binding"]
-    log(f"     control model {model.control.n_vertices} vertices / {model.control.n_faces} faces; "
-        f"high-res: {sb['inside']:,} inside normal volumes, {sb['fallback']} by fallback")
+    log(
+        f"     control model {model.control.n_vertices} vertices / {model.control.n_faces} faces; "
+        f"high-res: {sb['inside']:,} inside normal volumes, {sb['fallback']} by fallback"
+    )
     with step("7. save the layered model"):
         save_bundle(to_bundle(model, {"demo": True}), out / "model.lam")
     with step("8. retarget the CMU walk"):
@@ -95,40 +105,60 @@ def run_demo(out_dir: str | Path, log: Callable[[str], None] = print, fps: float
         motion = model.prepare_motion(motion)
         step_n = max(1, round(motion.fps / fps))
         frames = range(0, motion.frames, step_n)
-    log(f"     {motion.frames} frames at {motion.fps:.0f} fps → {len(frames)} exported at "
-        f"{motion.fps / step_n:.0f} fps")
+    log(
+        f"     {motion.frames} frames at {motion.fps:.0f} fps → {len(frames)} exported at "
+        f"{motion.fps / step_n:.0f} fps"
+    )
     with step("9. animate + export PC2/OBJ and glTF"):
         pc2 = export_animation(model, motion, out / "walk.pc2", "pc2", frames, progress=False)
         glb = export_animation(model, motion, out / "walk.glb", "glb", frames, progress=False)
     with step("10. pictures"):
         sheet_frames = list(frames)[:: max(1, len(frames) // 8)][:8]
         verts, joints = [], []
-        for f, _c, h in model.animate(motion, range(sheet_frames[0], sheet_frames[-1] + 1,
-                                                    max(1, sheet_frames[1] - sheet_frames[0])
-                                                    if len(sheet_frames) > 1 else 1)):
+        for f, _c, h in model.animate(
+            motion,
+            range(
+                sheet_frames[0],
+                sheet_frames[-1] + 1,
+                max(1, sheet_frames[1] - sheet_frames[0]) if len(sheet_frames) > 1 else 1,
+            ),
+        ):
             verts.append(h.copy())
             joints.append(model.skeleton.fk(motion.pose(f))[0])
-        sheet = render_frames(model.highres, verts, joints, model.skeleton,
-                              labels=[f"frame {f}" for f in sheet_frames][: len(verts)],
-                              view="side", size=(240, 320), columns=4)
+        sheet = render_frames(
+            model.highres,
+            verts,
+            joints,
+            model.skeleton,
+            labels=[f"frame {f}" for f in sheet_frames][: len(verts)],
+            view="side",
+            size=(240, 320),
+            columns=4,
+        )
         save_png(sheet, out / "walk.png")
         fig9 = control_triangle_colors(model.highres, model.surface_binding.faces)
-        render_mesh(model.highres, out / "mapping.png", view="front", size=(480, 640),
-                    colors=fig9)
+        render_mesh(model.highres, out / "mapping.png", view="front", size=(480, 640), colors=fig9)
     total = sum(timings.values())
     summary.update(
         timings=timings,
         total_seconds=total,
         subject={"vertices": subject.n_vertices, "faces": subject.n_faces},
         scan={"stripes": len(rec.frames), "sigma": scan.sigma, "patches": len(patches)},
-        fused={"vertices": fused.n_vertices, "faces": fused.n_faces,
-               "components": topo["components"], "watertight": topo["watertight"]},
+        fused={
+            "vertices": fused.n_vertices,
+            "faces": fused.n_faces,
+            "components": topo["components"],
+            "watertight": topo["watertight"],
+        },
         control={"vertices": model.control.n_vertices, "faces": model.control.n_faces},
         bindings={k: v for k, v in rep.items()},
         outputs={
-            "recording": str(rec_path), "high-res mesh": str(out / "highres.ply"),
-            "layered model": str(out / "model.lam"), "PC2 + rest OBJ": [str(p) for p in pc2],
-            "glTF": str(glb[0]), "contact sheet": str(out / "walk.png"),
+            "recording": str(rec_path),
+            "high-res mesh": str(out / "highres.ply"),
+            "layered model": str(out / "model.lam"),
+            "PC2 + rest OBJ": [str(p) for p in pc2],
+            "glTF": str(glb[0]),
+            "contact sheet": str(out / "walk.png"),
             "mapping picture (paper fig. 9)": str(out / "mapping.png"),
         },
     )
@@ -136,6 +166,8 @@ def run_demo(out_dir: str | Path, log: Callable[[str], None] = print, fps: float
     log(f"done in {total:.1f} s. Outputs:")
     for k, v in summary["outputs"].items():
         log(f"  {k:<32s} {', '.join(v) if isinstance(v, list) else v}")
-    log("Open walk.glb in any glTF viewer or Blender; in Blender import walk.obj and add a "
-        "Mesh Cache modifier reading walk.pc2.")
+    log(
+        "Open walk.glb in any glTF viewer or Blender; in Blender import walk.obj and add a "
+        "Mesh Cache modifier reading walk.pc2."
+    )
     return summary

@@ -89,8 +89,10 @@ class LayeredModel:
     def reports(self) -> dict[str, Any]:
         sb = self.surface_binding.report()
         kb = self.skeleton_binding.report
-        return {"skeleton_binding": kb, "surface_binding": {k: v for k, v in sb.items()
-                                                            if k != "per_triangle"}}
+        return {
+            "skeleton_binding": kb,
+            "surface_binding": {k: v for k, v in sb.items() if k != "per_triangle"},
+        }
 
 
 @dataclass

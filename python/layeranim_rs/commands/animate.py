@@ -1,0 +1,73 @@
+"""``layeranim animate``: play a motion clip on a layered model and export it."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+
+def register(sub: Any) -> None:
+    p = sub.add_parser(
+        "animate",
+        help="animate a layered model with a BVH or key-frame clip and export it",
+        description=(
+            "Drive the bundle's skeleton with MOTION (BVH or key-frame JSON; retargeted by joint "
+            "names when its skeleton differs), deform the control model and the high-res mesh "
+            "frame by frame, and export: obj (a folder of OBJs), pc2 (point cache + rest-pose "
+            "OBJ for Blender's Mesh Cache modifier), glb (glTF morph-target animation) or usd."
+        ),
+    )
+    p.add_argument("bundle", metavar="BUNDLE", help="a .lam layered model")
+    p.add_argument("motion", metavar="MOTION", help="a .bvh or key-frame .json clip")
+    p.add_argument("-o", "--output", required=True, metavar="OUT", help="output file or folder")
+    p.add_argument(
+        "--format",
+        default=None,
+        choices=["obj", "pc2", "glb", "usd"],
+        help="output format (default: from the output suffix; a folder means obj)",
+    )
+    p.add_argument("--frames", metavar="A:B[:STEP]", help="frames to export (default all)")
+    p.add_argument("--fps", type=float, help="resample the clip to this frame rate first")
+    p.add_argument(
+        "--scale",
+        default="1",
+        metavar="S",
+        help="motion units to metres: a number, or cmu / cm / mm / m",
+    )
+    p.add_argument(
+        "--control-only",
+        action="store_true",
+        help="export the control model instead of the high-res mesh",
+    )
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from layeranim_rs.motion import load_motion
+    from layeranim_rs.pipeline.animate import export_animation, parse_frames
+    from layeranim_rs.pipeline.bundle import load_bundle
+    from layeranim_rs.pipeline.layered import from_bundle
+
+    model = from_bundle(load_bundle(args.bundle), args.bundle)
+    scale: Any = args.scale
+    try:
+        scale = float(scale)
+    except ValueError:
+        pass
+    motion = model.prepare_motion(load_motion(args.motion, scale=scale))
+    if args.fps:
+        motion = motion.resample(args.fps)
+    frames = parse_frames(args.frames, motion.frames)
+    out = Path(args.output)
+    fmt = args.format or {
+        ".pc2": "pc2",
+        ".glb": "glb",
+        ".usd": "usd",
+        ".usda": "usd",
+        ".usdc": "usd",
+    }.get(out.suffix.lower(), "obj")
+    written = export_animation(model, motion, out, fmt, frames, control_only=args.control_only)
+    print(f"{len(frames)} frames → " + ", ".join(str(p) for p in written))
+    return 0

@@ -1,0 +1,108 @@
+"""``layeranim build``: a scan (mesh, patches or recording) → a layered model bundle."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+
+def register(sub: Any) -> None:
+    p = sub.add_parser(
+        "build",
+        help="build a layered model (.lam) from a scan and a library model",
+        description=(
+            "Build a layered model: the high-res mesh (a mesh file, or a recording folder / "
+            "patch folder that is fused first with --voxel-size), a skeleton and control model "
+            "(a library model fitted automatically, or --control and --skeleton), and both "
+            "bindings. Prints both bind reports. Correct the skeleton with 'layeranim fit'."
+        ),
+    )
+    p.add_argument("input", metavar="SCAN", help="mesh file, recording folder or patch folder")
+    p.add_argument("-o", "--output", required=True, metavar="BUNDLE", help="output .lam file")
+    p.add_argument(
+        "--library",
+        default="biped",
+        choices=["biped", "quadruped", "chain"],
+        help="library model to fit (default biped)",
+    )
+    p.add_argument("--control", metavar="MESH", help="a control model instead of the library's")
+    p.add_argument("--skeleton", metavar="FILE", help="its skeleton (JSON, BVH, glTF, .mhskel)")
+    p.add_argument("--texture", metavar="IMAGE", help="texture image of the high-res mesh")
+    p.add_argument("--up", default="y", choices=["y", "z"], help="the scan's up axis (y)")
+    p.add_argument(
+        "--control-faces",
+        type=int,
+        default=1500,
+        metavar="N",
+        help="faces of the generated control model (1500)",
+    )
+    p.add_argument(
+        "--deformer",
+        default="joint_plane",
+        choices=["joint_plane", "lbs", "dqs"],
+        help="control-model deformer (default: the paper's joint planes)",
+    )
+    p.add_argument(
+        "--voxel-size", type=float, metavar="H", help="voxel size when SCAN must be fused first"
+    )
+    p.set_defaults(run=run)
+
+
+def load_highres(path: Path, voxel_size: float | None) -> Any:
+    import layeranim_rs as la
+
+    if path.is_file():
+        return la.load_mesh(path)
+    if not path.is_dir():
+        raise FileNotFoundError(f"{path}: no such file or folder")
+    if voxel_size is None:
+        raise ValueError(f"{path} is a folder: give --voxel-size to fuse it first")
+    from layeranim_rs.fusion import fuse
+
+    if (path / "stream.bin").is_file():
+        from layeranim_rs.sensor.link import Recording
+        from layeranim_rs.sensor.patches import sweep_patches
+
+        rec = Recording(path)
+        sigma = rec.meta.get("sigma")
+        return fuse([p.mesh for p in sweep_patches(rec.frames)], voxel_size, sigma=sigma)
+    return fuse(path, voxel_size)
+
+
+def run(args: argparse.Namespace) -> int:
+    import layeranim_rs as la
+    from layeranim_rs.io.skeletons import load_skeleton
+    from layeranim_rs.io.texture import texture_of
+    from layeranim_rs.pipeline.bundle import save_bundle
+    from layeranim_rs.pipeline.layered import build, to_bundle
+
+    src = Path(args.input)
+    highres = load_highres(src, args.voxel_size)
+    control = la.load_mesh(args.control) if args.control else None
+    skeleton = load_skeleton(args.skeleton) if args.skeleton else None
+    texture = texture_of(highres, src if src.is_file() else None, args.texture)
+    model, rep = build(
+        highres,
+        library=None if control is not None else args.library,
+        control=control,
+        skeleton=skeleton,
+        up=args.up,
+        control_faces=args.control_faces,
+        deformer=args.deformer,
+        texture=texture,
+        log=print,
+    )
+    reports = model.reports()
+    kb, sb = reports["skeleton_binding"], reports["surface_binding"]
+    print("control → skeleton (point-to-line):")
+    for k, v in kb.items():
+        print(f"  {k:<28s} {v}")
+    print("high-res → control (point-to-surface):")
+    for k, v in sb.items():
+        print(f"  {k:<28s} {v}")
+    for k, v in rep.seconds.items():
+        print(f"  {k:<28s} {v:.2f} s")
+    save_bundle(to_bundle(model, {"source": str(src)}), args.output)
+    print(f"wrote {args.output}")
+    return 0
