@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 from typing import Any
 
 
@@ -52,10 +53,8 @@ def run(args: argparse.Namespace) -> int:
 
     model = from_bundle(load_bundle(args.bundle), args.bundle)
     scale: Any = args.scale
-    try:
+    with contextlib.suppress(ValueError):
         scale = float(scale)
-    except ValueError:
-        pass
     motion = model.prepare_motion(load_motion(args.motion, scale=scale))
     if args.fps:
         motion = motion.resample(args.fps)

@@ -57,7 +57,7 @@ def run_demo(
 
     log(f"layeranim demo → {out}/")
     with step("1. make the subject"):
-        subject, truth = demo_subject()
+        subject, _truth = demo_subject()
     log(
         f"     subject: {subject.n_vertices:,} vertices, {subject.n_faces:,} faces, height "
         f"{float(np.ptp(subject.vertices[:, 1])):.2f} m"
@@ -91,7 +91,7 @@ def run_demo(
         highres = decimate(fused, target_faces=min(fused.n_faces, 60_000))
     la.save_mesh(highres, out / "highres.ply")
     with step("6. fit library biped, bind both layers"):
-        model, brep = build(highres, library="biped", log=lambda m: log("     " + m))
+        model, _brep = build(highres, library="biped", log=lambda m: log("     " + m))
     rep = model.reports()
     sb = rep["surface_binding"]
     log(
