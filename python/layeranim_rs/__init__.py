@@ -10,17 +10,35 @@ from layeranim_rs._core import (
     FormatError,
     InvalidInputError,
     LayeranimError,
+    Pose,
+    Skeleton,
     TriMesh,
     __version__,
+    euler_to_quat,
+    quat_to_euler,
+    two_bone_ik,
 )
-from layeranim_rs.io import load_mesh, save_mesh
+from layeranim_rs.io import load_mesh, load_skeleton, save_mesh, save_skeleton
+from layeranim_rs.motion import Motion, load_motion, save_motion
+from layeranim_rs.retarget import retarget
 
 __all__ = [
     "FormatError",
     "InvalidInputError",
     "LayeranimError",
+    "Motion",
+    "Pose",
+    "Skeleton",
     "TriMesh",
     "__version__",
+    "euler_to_quat",
     "load_mesh",
+    "load_motion",
+    "load_skeleton",
+    "quat_to_euler",
+    "retarget",
     "save_mesh",
+    "save_motion",
+    "save_skeleton",
+    "two_bone_ik",
 ]

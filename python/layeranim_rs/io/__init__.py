@@ -8,5 +8,13 @@ failed write leaves nothing behind.
 """
 
 from layeranim_rs.io.registry import load_mesh, mesh_formats, save_mesh
+from layeranim_rs.io.skeletons import SKELETON_FORMATS, load_skeleton, save_skeleton
 
-__all__ = ["load_mesh", "mesh_formats", "save_mesh"]
+__all__ = [
+    "SKELETON_FORMATS",
+    "load_mesh",
+    "load_skeleton",
+    "mesh_formats",
+    "save_mesh",
+    "save_skeleton",
+]

@@ -6,6 +6,7 @@ mod arrays;
 mod detach;
 mod errors;
 mod mesh;
+mod skeleton;
 
 use pyo3::prelude::*;
 
@@ -16,6 +17,8 @@ mod _core {
     use super::errors::{FormatError, InvalidInputError, LayeranimError};
     #[pymodule_export]
     use super::mesh::PyTriMesh;
+    #[pymodule_export]
+    use super::skeleton::{PyPose, PySkeleton};
 
     use pyo3::prelude::*;
 
@@ -23,6 +26,12 @@ mod _core {
     fn init(m: &Bound<'_, PyModule>) -> PyResult<()> {
         m.add("__version__", env!("CARGO_PKG_VERSION"))?;
         m.add_function(wrap_pyfunction!(super::mesh::triangulate_range_grid, m)?)?;
+        m.add_function(wrap_pyfunction!(super::skeleton::euler_to_quat, m)?)?;
+        m.add_function(wrap_pyfunction!(super::skeleton::quat_to_euler, m)?)?;
+        m.add_function(wrap_pyfunction!(super::skeleton::two_bone_ik, m)?)?;
+        m.add_function(wrap_pyfunction!(super::skeleton::sample_rotation_track, m)?)?;
+        m.add_function(wrap_pyfunction!(super::skeleton::sample_vector_track, m)?)?;
+        m.add_function(wrap_pyfunction!(super::skeleton::retarget_clip, m)?)?;
         Ok(())
     }
 }

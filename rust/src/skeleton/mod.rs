@@ -77,12 +77,16 @@
 mod euler;
 mod ik;
 mod joint_plane;
+mod keyframes;
 mod pose;
+mod retarget;
 #[allow(clippy::module_inception)]
 mod skeleton;
 
 pub use euler::{euler_to_quat, parse_order, quat_to_euler, EulerOrder};
 pub use ik::{two_bone_ik, TwoBoneIk};
 pub use joint_plane::{fixed_perpendicular, Frame, FrameKey, FrameKind, JointFrames, JointPlanes};
+pub use keyframes::{sample_rotations, sample_vectors};
 pub use pose::{fk, fk_clip, fk_into, rest_world, skeleton_size, Clip, ClipWorld, Pose, WorldPose};
+pub use retarget::retarget;
 pub use skeleton::Skeleton;

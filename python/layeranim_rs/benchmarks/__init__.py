@@ -1,0 +1,1 @@
+"""Benchmarks printing Markdown tables (``python -m layeranim_rs.benchmarks.<name>``)."""

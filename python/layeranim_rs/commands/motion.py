@@ -1,0 +1,104 @@
+"""``layeranim motion info FILE`` and ``layeranim motion retarget CLIP --to SKELETON -o OUT``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from typing import Any
+
+from layeranim_rs.io import load_skeleton
+from layeranim_rs.motion import load_motion, resolve_scale, save_motion
+from layeranim_rs.retarget import foot_report, retarget
+
+
+def register(sub: Any) -> None:
+    p = sub.add_parser(
+        "motion",
+        help="inspect, retarget or convert motion clips (BVH, key-frame JSON)",
+        description="Motion clips: .bvh and key-frame .json.",
+    )
+    s = p.add_subparsers(dest="motion_command", metavar="ACTION", required=True)
+    i = s.add_parser("info", help="joints, frames, fps, duration, channel orders")
+    i.add_argument("file", metavar="FILE")
+    i.add_argument("--scale", default="1", help="length scale or unit (m, cm, cmu…)")
+    i.add_argument("--json", action="store_true", help="one JSON object, for machines")
+    r = s.add_parser("retarget", help="retarget a clip onto another skeleton")
+    r.add_argument("clip", metavar="CLIP")
+    r.add_argument("--to", required=True, metavar="SKELETON", help="target skeleton file")
+    r.add_argument("-o", "--output", required=True, metavar="OUT", help=".bvh or .json")
+    r.add_argument("--map", metavar="JSON", help="joint map {target joint: source joint}")
+    r.add_argument("--root-scale", type=float, help="default: ratio of leg lengths")
+    r.add_argument("--scale", default="1", help="length scale of the clip on reading")
+    r.add_argument("--target-scale", default="1", help="length scale of the target")
+    c = s.add_parser("convert", help="convert a clip (.bvh ⇄ .json), optionally resampled")
+    c.add_argument("clip", metavar="CLIP")
+    c.add_argument("out", metavar="OUT")
+    c.add_argument("--fps", type=float, help="resample to this frame rate (slerp)")
+    c.add_argument("--scale", default="1", help="length scale on reading")
+    p.set_defaults(run=run)
+
+
+def _scale(s: str) -> float:
+    try:
+        return resolve_scale(float(s))
+    except ValueError:
+        return resolve_scale(s)
+
+
+def summary(path: str, scale: float = 1.0) -> dict[str, Any]:
+    """The facts ``layeranim motion info`` prints."""
+    m = load_motion(path, scale=scale)
+    orders = sorted({o for o in m.channel_orders if o})
+    n_ch = sum(len(c) for c in m.channels) if m.channels else None
+    return {
+        "path": str(path),
+        "joints": len(m.skeleton),
+        "frames": m.frames,
+        "fps": m.fps,
+        "frame_time": m.frame_time,
+        "duration": m.duration,
+        "channels": n_ch,
+        "channel_orders": orders,
+        "per_joint_translations": m.local_translations is not None,
+        "rest_size": m.skeleton.size(),
+    }
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.motion_command == "info":
+        s = summary(args.file, _scale(args.scale))
+        if args.json:
+            print(json.dumps(s))
+            return 0
+        print(s["path"])
+        print(f"  joints          {s['joints']}")
+        print(f"  frames          {s['frames']}")
+        print(f"  fps             {s['fps']:.6g}  (frame time {s['frame_time']:.6g} s)")
+        print(f"  duration        {s['duration']:.6g} s")
+        if s["channels"] is not None:
+            print(f"  channels        {s['channels']}")
+        print(f"  channel orders  {', '.join(s['channel_orders']) or '-'}")
+        print(f"  joint offsets   {'animated' if s['per_joint_translations'] else 'fixed'}")
+        print(f"  rest size       {s['rest_size']:.6g}")
+        return 0
+    if args.motion_command == "convert":
+        m = load_motion(args.clip, scale=_scale(args.scale))
+        if args.fps:
+            m = m.resample(args.fps)
+        save_motion(m, args.out)
+        print(f"wrote {args.out} ({m.frames} frames at {m.fps:.6g} fps)")
+        return 0
+    m = load_motion(args.clip, scale=_scale(args.scale))
+    target = load_skeleton(args.to, scale=_scale(args.target_scale))
+    out = retarget(m, target, args.map, args.root_scale)
+    save_motion(out, args.output)
+    src, dst = foot_report(m), foot_report(out)
+    print(f"wrote {args.output} ({out.frames} frames, {len(target)} joints)")
+    for side in ("left", "right"):
+        if f"{side}_min_height" in src and f"{side}_min_height" in dst:
+            print(
+                f"  {side} foot: lowest {src[side + '_min_height']:.4g} -> "
+                f"{dst[side + '_min_height']:.4g}, sliding "
+                f"{src[side + '_sliding_speed']:.4g} -> {dst[side + '_sliding_speed']:.4g} /s"
+            )
+    return 0

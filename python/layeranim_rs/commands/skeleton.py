@@ -1,0 +1,94 @@
+"""``layeranim skeleton info FILE``: joints, hierarchy and size of a skeleton file;
+``layeranim skeleton convert IN OUT``: between skeleton formats."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from typing import Any
+
+from layeranim_rs.io import SKELETON_FORMATS, load_skeleton, save_skeleton
+from layeranim_rs.motion import resolve_scale
+from layeranim_rs.retarget import canonical_joints
+
+
+def register(sub: Any) -> None:
+    p = sub.add_parser(
+        "skeleton",
+        help="inspect or convert skeleton files",
+        description=f"Skeleton files: {', '.join(SKELETON_FORMATS)}.",
+    )
+    s = p.add_subparsers(dest="skeleton_command", metavar="ACTION", required=True)
+    i = s.add_parser("info", help="joints, hierarchy, rest size and detected naming")
+    i.add_argument("file", metavar="FILE")
+    i.add_argument("--scale", default="1", help="length scale or unit (m, cm, cmu…)")
+    i.add_argument("--json", action="store_true", help="one JSON object, for machines")
+    i.add_argument("--tree", action="store_true", help="print the hierarchy")
+    c = s.add_parser("convert", help="write a skeleton file in another format (.json, .bvh)")
+    c.add_argument("file", metavar="IN")
+    c.add_argument("out", metavar="OUT")
+    c.add_argument("--scale", default="1", help="length scale or unit applied on reading")
+    p.set_defaults(run=run)
+
+
+def _scale(s: str) -> float:
+    try:
+        return resolve_scale(float(s))
+    except ValueError:
+        return resolve_scale(s)
+
+
+def summary(path: str, scale: float = 1.0) -> dict[str, Any]:
+    """The facts ``layeranim skeleton info`` prints."""
+    sk = load_skeleton(path, scale=scale)
+    naming, parts = canonical_joints(sk)
+    pos = sk.rest_positions()
+    leaves = [n for i, n in enumerate(sk.names) if not sk.children(i)]
+    return {
+        "path": str(path),
+        "joints": len(sk),
+        "root": sk.names[sk.root],
+        "leaves": len(leaves),
+        "max_depth": max(_depths(sk)),
+        "rest_size": sk.size(),
+        "bounds_min": pos.min(axis=0).tolist(),
+        "bounds_max": pos.max(axis=0).tolist(),
+        "naming": naming,
+        "canonical_parts": len(parts),
+        "names": sk.names,
+        "parents": sk.parents,
+    }
+
+
+def _depths(sk: Any) -> list[int]:
+    d = [0] * len(sk)
+    for j in sk.order():
+        if sk.parents[j] >= 0:
+            d[j] = d[sk.parents[j]] + 1
+    return d
+
+
+def run(args: argparse.Namespace) -> int:
+    scale = _scale(args.scale)
+    if args.skeleton_command == "convert":
+        save_skeleton(load_skeleton(args.file, scale=scale), args.out)
+        print(f"wrote {args.out}")
+        return 0
+    s = summary(args.file, scale)
+    if args.json:
+        print(json.dumps(s))
+        return 0
+    print(s["path"])
+    print(f"  joints          {s['joints']}  (root {s['root']!r}, {s['leaves']} leaves)")
+    print(f"  depth           {s['max_depth']}")
+    print(f"  rest size       {s['rest_size']:.6g}  (bounding-box diagonal of the joints)")
+    lo = ", ".join(f"{v:.4g}" for v in s["bounds_min"])
+    hi = ", ".join(f"{v:.4g}" for v in s["bounds_max"])
+    print(f"  bounds          ({lo}) .. ({hi})")
+    print(f"  naming          {s['naming'] or 'unknown'} ({s['canonical_parts']} body parts)")
+    if args.tree:
+        d = _depths(load_skeleton(args.file, scale=scale))
+        sk = load_skeleton(args.file, scale=scale)
+        for j in sk.order():
+            print("  " + "  " * d[j] + sk.names[j])
+    return 0

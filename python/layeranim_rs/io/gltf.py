@@ -1,0 +1,246 @@
+"""Skeletons from rigged glTF 2.0 (``.gltf`` with external/embedded buffers, ``.glb``).
+
+Plain ``json`` + ``struct`` + numpy (no extra dependency: only the node tree, the skin
+and its inverse-bind-matrix accessor are needed). The joints of a skin become the
+skeleton; a joint's parent is its nearest ancestor node that is also a joint. Rest
+transforms come from the node tree (TRS or ``matrix``); the transforms of non-joint
+ancestors are baked into the root, so rest joint positions are world positions. Scale
+is not part of a skeleton: it is removed (rotations are taken from the normalised
+matrix columns). Unnamed joint nodes are called ``node<index>``. A skin with several
+root joints gets a common root ``<skin>_root`` at the origin.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import os
+import struct
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from layeranim_rs._core import FormatError, InvalidInputError, Skeleton
+
+_COMPONENT = {5120: "b", 5121: "B", 5122: "h", 5123: "H", 5125: "I", 5126: "f"}
+_WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
+
+
+class GltfDocument:
+    """A parsed glTF document with its buffers."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        raw = path.read_bytes()
+        self.bin: bytes | None = None
+        if raw[:4] == b"glTF":
+            if len(raw) < 20:
+                raise FormatError(f"{path}: byte 0: truncated GLB header")
+            _, version, length = struct.unpack_from("<4sII", raw, 0)
+            if version != 2:
+                raise FormatError(f"{path}: byte 4: GLB version {version}, expected 2")
+            off = 12
+            chunks = []
+            while off + 8 <= min(length, len(raw)):
+                clen, ctype = struct.unpack_from("<II", raw, off)
+                if off + 8 + clen > len(raw):
+                    raise FormatError(f"{path}: byte {off}: GLB chunk runs past the end")
+                chunks.append((ctype, raw[off + 8 : off + 8 + clen]))
+                off += 8 + clen
+            if not chunks or chunks[0][0] != 0x4E4F534A:
+                raise FormatError(f"{path}: byte 12: first GLB chunk is not JSON")
+            text = chunks[0][1].decode("utf-8")
+            self.bin = next((c for t, c in chunks[1:] if t == 0x004E4942), None)
+        else:
+            text = raw.decode("utf-8-sig")
+        try:
+            self.doc: dict[str, Any] = json.loads(text)
+        except json.JSONDecodeError as e:
+            tok = text[e.pos : e.pos + 12].split("\n")[0] or "end of file"
+            raise FormatError(f"{path}:{e.lineno}:{e.colno}: {e.msg} at {tok!r}") from None
+        self._text = text
+        self._buffers: dict[int, bytes] = {}
+
+    def error(self, token: str, message: str) -> FormatError:
+        i = self._text.find(token)
+        line = self._text.count("\n", 0, i) + 1 if i >= 0 else 0
+        return FormatError(f"{self.path}{f':{line}' if line else ''}: {message} (token {token})")
+
+    def buffer(self, i: int) -> bytes:
+        if i not in self._buffers:
+            bufs = self.doc.get("buffers", [])
+            if not 0 <= i < len(bufs):
+                raise self.error('"buffers"', f"buffer {i} does not exist")
+            b = bufs[i]
+            uri = b.get("uri")
+            if uri is None:
+                if self.bin is None:
+                    raise self.error('"buffers"', f"buffer {i} has no uri and there is no GLB BIN")
+                data = self.bin
+            elif uri.startswith("data:"):
+                data = base64.b64decode(uri.split(",", 1)[1])
+            else:
+                data = (self.path.parent / uri).read_bytes()
+            if len(data) < b.get("byteLength", 0):
+                raise self.error(f'"{uri}"' if uri else '"buffers"', f"buffer {i} is too short")
+            self._buffers[i] = data
+        return self._buffers[i]
+
+    def accessor(self, i: int) -> np.ndarray:
+        accs = self.doc.get("accessors", [])
+        if not 0 <= i < len(accs):
+            raise self.error('"accessors"', f"accessor {i} does not exist")
+        a = accs[i]
+        comp = _COMPONENT.get(a.get("componentType"))
+        width = _WIDTH.get(a.get("type"))
+        if comp is None or width is None:
+            raise self.error('"accessors"', f"accessor {i}: unsupported type")
+        count = int(a["count"])
+        bv = self.doc["bufferViews"][a["bufferView"]]
+        data = self.buffer(bv["buffer"])
+        start = bv.get("byteOffset", 0) + a.get("byteOffset", 0)
+        item = struct.calcsize("<" + comp) * width
+        stride = bv.get("byteStride") or item
+        if start + stride * (count - 1) + item > len(data):
+            raise self.error('"accessors"', f"accessor {i} runs past its buffer")
+        dt = np.dtype("<" + comp)
+        if stride == item:
+            arr = np.frombuffer(data, dtype=dt, count=count * width, offset=start)
+        else:
+            arr = np.stack(
+                [np.frombuffer(data, dt, width, start + k * stride) for k in range(count)]
+            )
+        return arr.reshape(count, width).astype(np.float64)
+
+
+def _node_matrix(n: dict[str, Any]) -> np.ndarray:
+    if "matrix" in n:
+        return np.array(n["matrix"], dtype=np.float64).reshape(4, 4).T
+    m = np.eye(4)
+    x, y, z, w = n.get("rotation", [0, 0, 0, 1])
+    r = np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+    m[:3, :3] = r * np.array(n.get("scale", [1, 1, 1]))[None, :]
+    m[:3, 3] = n.get("translation", [0, 0, 0])
+    return m
+
+
+def _quat(m: np.ndarray) -> list[float]:
+    """Rotation of a 3×3 matrix with scale removed (columns normalised), x, y, z, w."""
+    r = m / np.linalg.norm(m, axis=0, keepdims=True)
+    u, _, vt = np.linalg.svd(r)
+    r = u @ vt
+    t = np.trace(r)
+    if t > 0:
+        s = np.sqrt(t + 1) * 2
+        q = [(r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s, s / 4]
+    else:
+        i = int(np.argmax(np.diag(r)))
+        j, k = (i + 1) % 3, (i + 2) % 3
+        s = np.sqrt(1 + r[i, i] - r[j, j] - r[k, k]) * 2
+        q = [0.0, 0.0, 0.0, (r[k, j] - r[j, k]) / s]
+        q[i] = s / 4
+        q[j] = (r[j, i] + r[i, j]) / s
+        q[k] = (r[k, i] + r[i, k]) / s
+    v = np.array(q)
+    return list(v / np.linalg.norm(v))
+
+
+def world_matrices(doc: dict[str, Any]) -> tuple[list[np.ndarray], list[int]]:
+    """World matrix and parent node of every node of the glTF node tree."""
+    nodes = doc.get("nodes", [])
+    parent = [-1] * len(nodes)
+    for i, n in enumerate(nodes):
+        for c in n.get("children", []):
+            if not 0 <= c < len(nodes) or parent[c] != -1:
+                raise FormatError(f"node {i} has an invalid or repeated child {c}")
+            parent[c] = i
+    world: list[np.ndarray | None] = [None] * len(nodes)
+
+    def get(i: int, depth: int = 0) -> np.ndarray:
+        if depth > len(nodes):
+            raise FormatError(f"the node tree has a cycle through node {i}")
+        w = world[i]
+        if w is None:
+            local = _node_matrix(nodes[i])
+            w = local if parent[i] < 0 else get(parent[i], depth + 1) @ local
+            world[i] = w
+        return w
+
+    return [get(i) for i in range(len(nodes))], parent
+
+
+def load_skeleton(path: str | os.PathLike[str], skin: int = 0, scale: float = 1.0) -> Skeleton:
+    """The skeleton of skin ``skin`` of a glTF/GLB file."""
+    p = Path(path)
+    g = GltfDocument(p)
+    return skeleton_of(g, skin, scale)
+
+
+def skeleton_of(g: GltfDocument, skin: int = 0, scale: float = 1.0) -> Skeleton:
+    """Skeleton of a skin of a parsed document."""
+    doc = g.doc
+    skins = doc.get("skins", [])
+    if not 0 <= skin < len(skins):
+        raise g.error('"skins"', f"the file has {len(skins)} skins, no skin {skin}")
+    joints = skins[skin].get("joints", [])
+    nodes = doc.get("nodes", [])
+    if not joints or any(not isinstance(j, int) or not 0 <= j < len(nodes) for j in joints):
+        raise g.error('"joints"', f"skin {skin} has no joints or a joint that is not a node")
+    try:
+        world, parent = world_matrices(doc)
+    except FormatError as e:
+        raise g.error('"children"', str(e)) from None
+    jset = {n: i for i, n in enumerate(joints)}
+
+    def joint_parent(n: int) -> int:
+        p = parent[n]
+        while p >= 0 and p not in jset:
+            p = parent[p]
+        return jset.get(p, -1)
+
+    names = [nodes[n].get("name") or f"node{n}" for n in joints]
+    parents = [joint_parent(n) for n in joints]
+    offsets, rots = [], []
+    for i, n in enumerate(joints):
+        pw = world[joints[parents[i]]] if parents[i] >= 0 else np.eye(4)
+        pr = pw[:3, :3] / np.linalg.norm(pw[:3, :3], axis=0, keepdims=True)
+        local_t = pr.T @ (world[n][:3, 3] - pw[:3, 3])
+        local_r = pr.T @ (world[n][:3, :3] / np.linalg.norm(world[n][:3, :3], axis=0))
+        offsets.append(local_t * scale)
+        rots.append(_quat(local_r))
+    roots = [i for i, pi in enumerate(parents) if pi < 0]
+    if len(roots) > 1:
+        name = (skins[skin].get("name") or f"skin{skin}") + "_root"
+        names = [name, *names]
+        parents = [-1] + [pi + 1 for pi in parents]
+        offsets = [np.zeros(3), *offsets]
+        rots = [[0.0, 0.0, 0.0, 1.0], *rots]
+    try:
+        return Skeleton(names, parents, np.array(offsets), np.array(rots))
+    except InvalidInputError as e:
+        raise g.error('"joints"', str(e)) from None
+
+
+def inverse_bind_positions(
+    path: str | os.PathLike[str], skin: int = 0
+) -> tuple[np.ndarray, np.ndarray]:
+    """(joint positions from the inverse bind matrices in world space, the node-tree
+    world positions) for checking a skin: both ``(J, 3)``. The bind matrices are in the
+    skinned mesh node's space, so they are mapped to world by that node's transform."""
+    g = GltfDocument(Path(path))
+    doc = g.doc
+    sk = doc["skins"][skin]
+    world, _ = world_matrices(doc)
+    mesh_node = next((i for i, n in enumerate(doc.get("nodes", [])) if n.get("skin") == skin), None)
+    m = world[mesh_node] if mesh_node is not None else np.eye(4)
+    ibm = g.accessor(sk["inverseBindMatrices"]).reshape(-1, 4, 4).transpose(0, 2, 1)
+    bind = np.array([m @ np.linalg.inv(b) for b in ibm])[:, :3, 3]
+    nodes = np.array([world[n][:3, 3] for n in sk["joints"]])
+    return bind, nodes

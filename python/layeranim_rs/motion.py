@@ -1,0 +1,220 @@
+"""Motion clips: a skeleton plus per-frame local rotations and root translation.
+
+``load_motion(path)`` reads BVH (``.bvh``) and key-frame JSON (``.json``, see
+``docs/skeleton.md``); ``save_motion(motion, path)`` writes either. Forward kinematics
+and joint frames run in the Rust core, parallel over frames.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from layeranim_rs._core import Pose, Skeleton, sample_rotation_track, sample_vector_track
+
+#: Length units → metres, for the ``scale`` options (``scale=UNITS["cmu"]`` converts a
+#: CMU BVH to metres).
+UNITS: dict[str, float] = {
+    "m": 1.0,
+    "dm": 0.1,
+    "cm": 0.01,
+    "mm": 0.001,
+    "in": 0.0254,
+    "ft": 0.3048,
+    "cmu": 2.54 / 100 / 0.45,
+}
+
+
+def resolve_scale(scale: float | str) -> float:
+    """A number, or a unit name from :data:`UNITS` (converting to metres)."""
+    if isinstance(scale, str):
+        if scale not in UNITS:
+            raise ValueError(f"unknown unit {scale!r}; known: {', '.join(UNITS)}")
+        return UNITS[scale]
+    s = float(scale)
+    if not (np.isfinite(s) and s > 0):
+        raise ValueError(f"scale must be a positive number, got {scale!r}")
+    return s
+
+
+class Motion:
+    """A clip on a skeleton.
+
+    - ``skeleton``: :class:`~layeranim_rs.Skeleton`
+    - ``frame_time``: seconds per frame
+    - ``local_rotations``: ``(frames, joints, 4)`` unit quaternions x, y, z, w (they
+      replace the rest rotations)
+    - ``root_translations``: ``(frames, 3)`` world position of the root
+    - ``local_translations``: ``(frames, joints, 3)`` or None — local translations of
+      non-root joints replacing their offsets (BVH position channels)
+    - ``channels``: per joint, the BVH channel names it was read with (for export)
+    """
+
+    def __init__(
+        self,
+        skeleton: Skeleton,
+        local_rotations: np.ndarray,
+        root_translations: np.ndarray,
+        frame_time: float,
+        local_translations: np.ndarray | None = None,
+        channels: list[list[str]] | None = None,
+        end_sites: list[bool] | None = None,
+        source: str | None = None,
+    ) -> None:
+        j = len(skeleton)
+        rot = np.ascontiguousarray(local_rotations, dtype=np.float64)
+        rt = np.ascontiguousarray(root_translations, dtype=np.float64)
+        if rot.ndim != 3 or rot.shape[1:] != (j, 4):
+            raise ValueError(f"local_rotations must be (frames, {j}, 4); got {rot.shape}")
+        if rt.shape != (rot.shape[0], 3):
+            raise ValueError(f"root_translations must be ({rot.shape[0]}, 3); got {rt.shape}")
+        if not (np.isfinite(frame_time) and frame_time > 0):
+            raise ValueError(f"frame_time must be positive, got {frame_time}")
+        lt = None
+        if local_translations is not None:
+            lt = np.ascontiguousarray(local_translations, dtype=np.float64)
+            if lt.shape != (rot.shape[0], j, 3):
+                raise ValueError(
+                    f"local_translations must be ({rot.shape[0]}, {j}, 3); got {lt.shape}"
+                )
+        self.skeleton = skeleton
+        self.local_rotations = rot
+        self.root_translations = rt
+        self.local_translations = lt
+        self.frame_time = float(frame_time)
+        self.channels = channels
+        self.end_sites = end_sites
+        self.source = source
+
+    @property
+    def frames(self) -> int:
+        """Number of frames."""
+        return int(self.local_rotations.shape[0])
+
+    @property
+    def fps(self) -> float:
+        """Frames per second."""
+        return 1.0 / self.frame_time
+
+    @property
+    def duration(self) -> float:
+        """Seconds from the first to the last frame."""
+        return max(self.frames - 1, 0) * self.frame_time
+
+    @property
+    def channel_orders(self) -> list[str | None]:
+        """Rotation channel order per joint (``"ZYX"`` …), None for joints without."""
+        if self.channels is None:
+            return [None] * len(self.skeleton)
+        return ["".join(c[0] for c in ch if c.endswith("rotation")) or None for ch in self.channels]
+
+    def fk(self) -> tuple[np.ndarray, np.ndarray]:
+        """World positions ``(frames, joints, 3)`` and rotations ``(frames, joints, 4)``."""
+        return self.skeleton.fk_clip(
+            self.local_rotations, self.root_translations, self.local_translations
+        )
+
+    def joint_positions(self) -> np.ndarray:
+        """World joint positions ``(frames, joints, 3)`` in the order of ``skeleton.names``."""
+        return self.fk()[0]
+
+    def joint_frames(self) -> np.ndarray:
+        """Joint frames of every frame ``(frames, K, 4, 3)`` (``skeleton.frame_keys()``)."""
+        pos, rot = self.fk()
+        return self.skeleton.clip_frames(pos, rot)
+
+    def pose(self, frame: int) -> Pose:
+        """Frame ``frame`` as a :class:`~layeranim_rs.Pose`."""
+        lt = None if self.local_translations is None else self.local_translations[frame]
+        return Pose(self.local_rotations[frame], self.root_translations[frame], lt)
+
+    def resample(self, fps: float) -> Motion:
+        """The clip at another frame rate (slerp for rotations, linear for translations)."""
+        if not fps > 0:
+            raise ValueError(f"fps must be positive, got {fps}")
+        times = (np.arange(self.frames) * self.frame_time).tolist()
+        n = int(np.floor(self.duration * fps + 1e-9)) + 1
+        at = (np.arange(n) / fps).tolist()
+        rot = np.empty((n, len(self.skeleton), 4))
+        for j in range(len(self.skeleton)):
+            rot[:, j] = sample_rotation_track(
+                times, np.ascontiguousarray(self.local_rotations[:, j]), at
+            )
+        rt = sample_vector_track(times, self.root_translations, at)
+        lt = None
+        if self.local_translations is not None:
+            lt = np.empty((n, len(self.skeleton), 3))
+            for j in range(len(self.skeleton)):
+                lt[:, j] = sample_vector_track(
+                    times, np.ascontiguousarray(self.local_translations[:, j]), at
+                )
+        return Motion(
+            self.skeleton, rot, rt, 1.0 / fps, lt, self.channels, self.end_sites, self.source
+        )
+
+    def __repr__(self) -> str:
+        return (
+            f"Motion(joints={len(self.skeleton)}, frames={self.frames}, "
+            f"fps={self.fps:.6g}, source={self.source!r})"
+        )
+
+
+def load_motion(path: str | os.PathLike[str], scale: float | str = 1.0) -> Motion:
+    """Read a clip: BVH (``.bvh``) or key-frame JSON (``.json``). ``scale`` multiplies
+    every length (a number or a unit name of :data:`UNITS`, giving metres)."""
+    p = Path(path)
+    suffix = p.suffix.lower()
+    s = resolve_scale(scale)
+    if not p.exists():
+        raise FileNotFoundError(f"{p}: no such file")
+    if suffix == ".bvh":
+        from layeranim_rs.io import bvh
+
+        d: dict[str, Any] = bvh.read(p, scale=s)
+        return Motion(
+            d["skeleton"],
+            d["local_rotations"],
+            d["root_translations"],
+            d["frame_time"],
+            d["local_translations"],
+            d["channels"],
+            d["end_sites"],
+            str(p),
+        )
+    if suffix == ".json":
+        from layeranim_rs.io import keyframes
+
+        return keyframes.read(p, scale=s)
+    raise ValueError(f"{p}: unknown motion format {suffix!r}; known: .bvh, .json")
+
+
+def save_motion(motion: Motion, path: str | os.PathLike[str], scale: float | str = 1.0) -> None:
+    """Write a clip atomically: ``.bvh`` or key-frame ``.json``. Lengths are divided by
+    ``scale`` (so ``scale`` undoes the one given to :func:`load_motion`)."""
+    p = Path(path)
+    s = resolve_scale(scale)
+    suffix = p.suffix.lower()
+    if suffix == ".bvh":
+        from layeranim_rs.io import bvh
+
+        bvh.write(
+            p,
+            motion.skeleton,
+            motion.local_rotations,
+            motion.root_translations,
+            motion.frame_time,
+            motion.local_translations,
+            motion.channels,
+            motion.end_sites,
+            scale=s,
+        )
+        return
+    if suffix == ".json":
+        from layeranim_rs.io import keyframes
+
+        keyframes.write(p, motion, scale=s)
+        return
+    raise ValueError(f"{p}: unknown motion format {suffix!r}; known: .bvh, .json")
