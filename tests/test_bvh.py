@@ -178,3 +178,22 @@ def test_malformed_bvh_names_line_and_token(tmp_path: Path, text: str, needle: s
         load_motion(p)
     msg = str(e.value)
     assert "bad.bvh:" in msg and needle in msg, msg
+
+
+def test_names_with_spaces_tabs_and_end_site_names(tmp_path: Path) -> None:
+    text = SMALL.replace("JOINT knee", "JOINT left\tknee joint").replace("  ", "\t")
+    p = tmp_path / "t.bvh"
+    p.write_text(text)
+    m = load_motion(p)
+    assert m.skeleton.names == ["hip", "left knee joint", "foot", "foot_end"]
+    save_motion(m, tmp_path / "o.bvh")
+    assert load_motion(tmp_path / "o.bvh").skeleton == m.skeleton
+
+
+def test_skeleton_only_bvh_and_zero_frames(tmp_path: Path) -> None:
+    text = SMALL.split("MOTION")[0] + "MOTION\nFrames: 0\nFrame Time: 0.1\n"
+    p = tmp_path / "z.bvh"
+    p.write_text(text)
+    m = load_motion(p)
+    assert m.frames == 0 and m.joint_positions().shape == (0, 4, 3)
+    assert la.load_skeleton(p).names == ["hip", "knee", "foot", "foot_end"]

@@ -84,6 +84,19 @@ class _Tokens:
         self.pos += 1
         return tok, line
 
+    def name(self, what: str) -> tuple[str, int]:
+        """A joint name: every token up to the end of its line (names may hold spaces)."""
+        tok, line = self.next(what)
+        if tok == "{":
+            raise self.error(line, f"expected {what}, got '{{'")
+        parts = [tok]
+        while self.pos < len(self.items) and self.items[self.pos][1] == line:
+            if self.items[self.pos][0] == "{":
+                break
+            parts.append(self.items[self.pos][0])
+            self.pos += 1
+        return " ".join(parts), line
+
     def expect(self, word: str) -> int:
         tok, line = self.next(repr(word))
         if tok.upper() != word.upper():
@@ -141,7 +154,7 @@ def _parse_joint(t: _Tokens, joints: list[BvhJoint], parent: int, name: str, lin
         if up == "}":
             return
         if up == "JOINT":
-            child, cl = t.next("a joint name")
+            child, cl = t.name("a joint name")
             _parse_joint(t, joints, idx, child, cl)
         elif up == "END":
             t.expect("Site")
@@ -170,7 +183,7 @@ def parse(text: str, path: str = "<bvh>") -> BvhData:
     tok, line = t.next("ROOT")
     if tok.upper() != "ROOT":
         raise t.error(line, f"expected ROOT, got {tok!r}")
-    name, nl = t.next("the root's name")
+    name, nl = t.name("the root's name")
     _parse_joint(t, joints, -1, name, nl)
     tok, line = t.peek()
     if tok.upper() == "ROOT":

@@ -93,6 +93,19 @@ pub struct JointPlanes {
 /// Rest `sin` of the joint angle below which a limb counts as straight (or folded).
 const STRAIGHT_SIN: f64 = 1e-6;
 
+/// `slerp(a, b, ½)` by the shortest path: the normalised sum (exact for unit
+/// quaternions, and much cheaper than a general slerp).
+fn halfway(a: DQuat, b: DQuat) -> DQuat {
+    let b = if a.dot(b) < 0.0 { -b } else { b };
+    let s = a + b;
+    let n = s.length();
+    if n > 1e-12 {
+        s / n
+    } else {
+        a
+    }
+}
+
 fn unit(v: DVec3) -> DVec3 {
     v / v.length()
 }
@@ -346,7 +359,12 @@ impl JointPlanes {
     }
 
     fn pose_slices(&self, positions: &[[f64; 3]], rotations: &[[f64; 4]], out: &mut [Frame]) {
-        let delta = |j: usize| (q(rotations[j]) * self.rest_inv[j]).normalize();
+        // D_j = R_j R_j,rest⁻¹, once per joint
+        let delta: Vec<DQuat> = rotations
+            .iter()
+            .zip(&self.rest_inv)
+            .map(|(r, ri)| (q(*r) * *ri).normalize())
+            .collect();
         let dir = |i: usize, to: Option<usize>| -> Option<DVec3> {
             let d = v3(positions[to?]) - v3(positions[i]);
             let l = d.length();
@@ -356,8 +374,8 @@ impl JointPlanes {
             let i = key.joint;
             let rest = &self.rest.frames[k];
             let h = match (key.kind, self.parents[i]) {
-                (FrameKind::Chain, Some(p)) => delta(p).slerp(delta(i), 0.5),
-                _ => delta(i),
+                (FrameKind::Chain, Some(p)) => halfway(delta[p], delta[i]),
+                _ => delta[i],
             };
             let carried_y = h * v3(rest.y);
             let a = dir(i, self.dist[k]);
@@ -500,6 +518,17 @@ mod tests {
         let b = (v3(w.positions[0]) - v3(w.positions[1])).normalize();
         assert!((v3(f.x) - a.cross(b).normalize()).length() < 1e-12);
         assert!((v3(f.z) - (a + b).normalize()).length() < 1e-12);
+    }
+
+    #[test]
+    fn halfway_is_slerp_at_one_half() {
+        let a = DQuat::from_axis_angle(DVec3::new(1.0, 2.0, 3.0).normalize(), 0.7);
+        let b = DQuat::from_axis_angle(DVec3::new(-1.0, 0.5, 0.0).normalize(), 2.9);
+        for b in [b, -b] {
+            let h = halfway(a, b);
+            let s = a.slerp(b, 0.5);
+            assert!(h.dot(s).abs() > 1.0 - 1e-12);
+        }
     }
 
     #[test]

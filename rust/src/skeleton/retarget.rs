@@ -244,6 +244,51 @@ mod tests {
         assert!((v3(wt.positions[0]) - 2.0 * v3(ws.positions[0])).length() < 1e-12);
     }
 
+    /// pelvis(0) → spine(1), left hip(2) → knee(3), right hip(4) → knee(5)
+    fn pelvis(spread: f64, rest_turn: f64) -> Skeleton {
+        let r = DQuat::from_rotation_y(rest_turn);
+        let o = |v: [f64; 3]| (r * v3(v)).to_array();
+        Skeleton::new(
+            (0..6).map(|i| format!("j{i}")).collect(),
+            vec![None, Some(0), Some(0), Some(2), Some(0), Some(4)],
+            vec![
+                [0.0, 1.0, 0.0],
+                o([0.0, 0.3, 0.0]),
+                o([spread, -0.1, 0.0]),
+                [0.0, -0.5, 0.0],
+                o([-spread, -0.1, 0.0]),
+                [0.0, -0.5, 0.0],
+            ],
+            None,
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn hubs_align_the_spine_and_the_left_right_axis() {
+        // the target's hips are wider and its whole rest pose is turned by 90° about the
+        // vertical; retargeting the rest pose keeps the spine up and both knees level
+        let src = pelvis(0.1, 0.0);
+        let dst = pelvis(0.3, std::f64::consts::FRAC_PI_2);
+        let clip = Clip::new(
+            6,
+            src.rest_rotations().to_vec(),
+            vec![[0.0, 1.0, 0.0]],
+            None,
+        )
+        .unwrap();
+        let pairs: Vec<(usize, usize)> = (0..6).map(|j| (j, j)).collect();
+        let out = retarget(&src, &clip, &dst, &pairs, 1.0).unwrap();
+        let w = fk(&dst, &out.pose(0)).unwrap();
+        let ws = fk(&src, &clip.pose(0)).unwrap();
+        let up = (v3(w.positions[1]) - v3(w.positions[0])).normalize();
+        assert!((up - DVec3::Y).length() < 1e-12);
+        assert!((w.positions[3][1] - w.positions[5][1]).abs() < 1e-12);
+        let lr = v3(w.positions[2]) - v3(w.positions[4]);
+        let lrs = v3(ws.positions[2]) - v3(ws.positions[4]);
+        assert!(lr.normalize().dot(lrs.normalize()) > 1.0 - 1e-12);
+    }
+
     #[test]
     fn bad_maps_are_errors() {
         let s = chain(1.0, false);
