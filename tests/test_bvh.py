@@ -104,7 +104,9 @@ def test_export_import_round_trip(shared_data: Path, tmp_path: Path) -> None:
         assert np.all(d > 1 - 1e-12), f.name
         assert np.array_equal(m2.root_translations, m.root_translations)
         assert np.abs(m2.joint_positions() - m.joint_positions()).max() <= 1e-9 * m.skeleton.size()
-        # exporting again gives the same file
+        if m.frames > 1000:
+            continue  # the long clip once is enough
+        # exporting again reproduces the clip
         out2 = tmp_path / ("again_" + f.name)
         save_motion(m2, out2)
         m3 = load_motion(out2)

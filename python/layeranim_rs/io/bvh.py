@@ -435,6 +435,5 @@ def write(
     out.append(f"Frames: {frames}")
     out.append(f"Frame Time: {_num(frame_time)}")
     values = np.stack(cols, axis=1) if cols else np.zeros((frames, 0))
-    for row in values.tolist():
-        out.append(" ".join(_num(v) for v in row))
+    out.extend(" ".join(map(repr, row)) for row in values.tolist())
     write_bytes(path, ("\n".join(out) + "\n").encode("ascii"))
