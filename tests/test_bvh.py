@@ -199,3 +199,16 @@ def test_skeleton_only_bvh_and_zero_frames(tmp_path: Path) -> None:
     m = load_motion(p)
     assert m.frames == 0 and m.joint_positions().shape == (0, 4, 3)
     assert la.load_skeleton(p).names == ["hip", "knee", "foot", "foot_end"]
+
+
+def test_channels_before_offset_is_accepted(tmp_path: Path) -> None:
+    text = SMALL.replace(
+        "    OFFSET 0 -2 0\n    CHANNELS 3 Xrotation Zrotation Yrotation",
+        "    CHANNELS 3 Xrotation Zrotation Yrotation\n    OFFSET 0 -2 0",
+    )
+    assert text != SMALL
+    p = tmp_path / "c.bvh"
+    p.write_text(text)
+    a = load_motion(p).joint_positions()
+    p.write_text(SMALL)
+    assert np.array_equal(a, load_motion(p).joint_positions())

@@ -114,40 +114,54 @@ class _Tokens:
         return v
 
 
+def _parse_channels(t: _Tokens, joint: BvhJoint) -> None:
+    name = joint.name
+    t.next("CHANNELS")
+    ctok, cline = t.next("channel count")
+    try:
+        n = int(ctok)
+    except ValueError:
+        raise t.error(cline, f"expected a channel count, got {ctok!r}") from None
+    if not 0 <= n <= 6:
+        raise t.error(cline, f"channel count must be 0..6, got {ctok!r}")
+    for _ in range(n):
+        ch, chl = t.next("a channel name")
+        key = ch.lower()
+        if key not in _CANON:
+            raise t.error(
+                chl,
+                f"joint {name!r} declares {n} channels but {ch!r} is not a channel name "
+                "(Xposition … Zrotation); channel count mismatch?",
+            )
+        if _CANON[key] in joint.channels:
+            raise t.error(chl, f"joint {name!r} lists channel {ch!r} twice")
+        joint.channels.append(_CANON[key])
+    rot = [c for c in joint.channels if c.endswith("rotation")]
+    if len(rot) not in (0, 3):
+        raise t.error(cline, f"joint {name!r} has {len(rot)} rotation channels; BVH needs 0 or 3")
+
+
 def _parse_joint(t: _Tokens, joints: list[BvhJoint], parent: int, name: str, line: int) -> None:
     t.expect("{")
     idx = len(joints)
-    t.expect("OFFSET")
-    off = [t.number(f"OFFSET {c} of joint {name!r}") for c in "xyz"]
-    joint = BvhJoint(name=name, parent=parent, offset=off, line=line)
+    joint = BvhJoint(name=name, parent=parent, offset=[0.0, 0.0, 0.0], line=line)
     joints.append(joint)
-    tok, ln = t.peek()
-    if tok.upper() == "CHANNELS":
-        t.next("CHANNELS")
-        ctok, cline = t.next("channel count")
-        try:
-            n = int(ctok)
-        except ValueError:
-            raise t.error(cline, f"expected a channel count, got {ctok!r}") from None
-        if not 0 <= n <= 6:
-            raise t.error(cline, f"channel count must be 0..6, got {ctok!r}")
-        for _ in range(n):
-            ch, chl = t.next("a channel name")
-            key = ch.lower()
-            if key not in _CANON:
-                raise t.error(
-                    chl,
-                    f"joint {name!r} declares {n} channels but {ch!r} is not a channel name "
-                    "(Xposition … Zrotation); channel count mismatch?",
-                )
-            if _CANON[key] in joint.channels:
-                raise t.error(chl, f"joint {name!r} lists channel {ch!r} twice")
-            joint.channels.append(_CANON[key])
-        rot = [c for c in joint.channels if c.endswith("rotation")]
-        if len(rot) not in (0, 3):
-            raise t.error(
-                cline, f"joint {name!r} has {len(rot)} rotation channels; BVH needs 0 or 3"
-            )
+    seen_offset = seen_channels = False
+    # OFFSET and CHANNELS, in either order (OFFSET required)
+    while True:
+        tok, ln = t.peek()
+        up = tok.upper()
+        if up == "OFFSET" and not seen_offset:
+            t.next("OFFSET")
+            joint.offset = [t.number(f"OFFSET {c} of joint {name!r}") for c in "xyz"]
+            seen_offset = True
+        elif up == "CHANNELS" and not seen_channels:
+            _parse_channels(t, joint)
+            seen_channels = True
+        else:
+            break
+    if not seen_offset:
+        raise t.error(ln, f"expected 'OFFSET' in joint {name!r}, got {tok or 'end of file'!r}")
     while True:
         tok, ln = t.next("JOINT, End Site or '}'")
         up = tok.upper()

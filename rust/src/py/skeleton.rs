@@ -109,10 +109,11 @@ impl PySkeleton {
 }
 
 fn frames_to_rows(frames: &[Frame]) -> Vec<[f64; 3]> {
-    frames
-        .iter()
-        .flat_map(|f| [f.origin, f.x, f.y, f.z])
-        .collect()
+    let mut out = Vec::with_capacity(frames.len() * 4);
+    for f in frames {
+        out.extend_from_slice(&[f.origin, f.x, f.y, f.z]);
+    }
+    out
 }
 
 fn check_joint(s: &Skeleton, i: i64) -> PyResult<usize> {
