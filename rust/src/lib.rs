@@ -20,6 +20,7 @@ pub mod io;
 pub mod math;
 pub mod mesh;
 pub mod simplify;
+pub mod skeleton;
 pub mod spatial;
 
 #[cfg(feature = "python")]
