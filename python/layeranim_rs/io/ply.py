@@ -51,6 +51,7 @@ _TYPES: dict[str, str] = {
     "double": "f8",
     "float64": "f8",
 }
+_STRUCT = {"i1": "b", "u1": "B", "i2": "h", "u2": "H", "i4": "i", "u4": "I"}
 _ENCODINGS = ("ascii", "binary_little_endian", "binary_big_endian")
 _UV_NAMES = (("s", "t"), ("u", "v"), ("texture_u", "texture_v"), ("texture_s", "texture_t"))
 
@@ -122,6 +123,11 @@ class _Data:
         if self.starts is not None:
             return f"byte {int(self.starts[i])}"
         return f"byte {self.first + i * self.stride}"
+
+
+def _num(x: Any) -> str:
+    f = float(x)
+    return str(int(f)) if f.is_integer() else repr(f)
 
 
 def _fail(path: Path, where: str, message: str) -> FormatError:
@@ -236,6 +242,18 @@ def _short(path: Path, el: _Element, first: int, cursor: Any, end: Any, ntok: An
         )
 
 
+def _integral(path: Path, el: _Element, p: _Prop, first: int, col: Any) -> None:
+    info = np.iinfo(p.code)
+    bad = np.flatnonzero((col != np.floor(col)) | (col < info.min) | (col > info.max))
+    if len(bad):
+        i = int(bad[0])
+        raise _fail(
+            path,
+            f"line {first + i}",
+            f"{el.name} property {p.name!r} ({p.code}) cannot hold {_num(col[i])}",
+        )
+
+
 def _read_ascii(path: Path, data: bytes, h: _Header) -> list[_Data]:
     body = data[h.data_start :]
     arr = np.frombuffer(body, np.uint8)
@@ -294,7 +312,10 @@ def _read_ascii(path: Path, data: bytes, h: _Header) -> list[_Data]:
             if p.count_code is None:
                 cursor += 1
                 _short(path, el, first, cursor, end, ntok)
-                scalars[p.name] = tokens[np.minimum(cursor - 1, last)] if n else np.zeros(0)
+                col = tokens[np.minimum(cursor - 1, last)] if n else np.zeros(0)
+                if p.code[0] in "iu":
+                    _integral(path, el, p, first, col)
+                scalars[p.name] = col.astype(p.code)
             else:
                 cursor += 1
                 _short(path, el, first, cursor, end, ntok)
@@ -306,7 +327,7 @@ def _read_ascii(path: Path, data: bytes, h: _Header) -> list[_Data]:
                     raise _fail(
                         path,
                         f"line {first + i}",
-                        f"list {p.name!r}: count {counts_f[i]!r} is not a non-negative integer",
+                        f"list {p.name!r}: count {_num(counts_f[i])} is not a non-negative integer",
                     )
                 start = cursor.copy()
                 cursor += counts
@@ -318,7 +339,8 @@ def _read_ascii(path: Path, data: bytes, h: _Header) -> list[_Data]:
             raise _fail(
                 path,
                 f"line {first + i}",
-                f"{int(ntok[i])} values for element {el.name!r}, expected {int(cursor[i] - off[i])}",
+                f"{int(ntok[i])} values for element {el.name!r}, "
+                f"expected {int(cursor[i] - off[i])}",
             )
         out.append(_Data(el, scalars, lists, first, None, 0, True))
         line += n
@@ -407,7 +429,7 @@ def _read_binary(path: Path, data: bytes, h: _Header) -> list[_Data]:
         cnts = {j: np.zeros(n, np.int64) for j, p in enumerate(el.props) if p.count_code}
         starts = np.zeros(n, np.int64)
         unpack = {
-            j: struct.Struct(bo + p.count_code).unpack_from
+            j: struct.Struct(bo + _STRUCT[p.count_code]).unpack_from
             for j, p in enumerate(el.props)
             if p.count_code
         }
@@ -481,7 +503,7 @@ def _finite(path: Path, d: _Data, name: str, col: npt.NDArray[Any]) -> None:
             raise _fail(
                 path,
                 d.where(i),
-                f"{d.element.name} {i}: property {name!r} is {col[i]!r} (not finite)",
+                f"{d.element.name} {i}: property {name!r} is {_num(col[i])} (not finite)",
             )
 
 
@@ -500,10 +522,8 @@ def load(
     path = Path(path)
     data = path.read_bytes()
     h = _parse_header(path, data)
-    if h.encoding == "ascii":
-        elements = _read_ascii(path, data, h)
-    else:
-        elements = _read_binary(path, data, h)
+    read = _read_ascii if h.encoding == "ascii" else _read_binary
+    elements = read(path, data, h)
     by_name = {d.element.name: d for d in elements}
     vd = by_name.get("vertex")
     if vd is None:
@@ -588,7 +608,7 @@ def load(
             raise _fail(
                 path,
                 fd.where(poly),
-                f"face {poly} refers to vertex {flat[k]!r}, but there are {nv} vertices "
+                f"face {poly} refers to vertex {_num(flat[k])}, but there are {nv} vertices "
                 f"(valid: 0..{nv - 1})",
             )
         small = np.flatnonzero(lst.counts < 3)
@@ -607,7 +627,8 @@ def load(
                 raise _fail(
                     path,
                     fd.where(i),
-                    f"face {i}: texcoord has {int(tc.counts[i])} values, expected {2 * int(lst.counts[i])}",
+                    f"face {i}: texcoord has {int(tc.counts[i])} values, "
+                    f"expected {2 * int(lst.counts[i])}",
                 )
             _finite(path, fd, "texcoord", tc.values)
             corner_uv = np.ascontiguousarray(tc.values.reshape(-1, 2), dtype=np.float32)
