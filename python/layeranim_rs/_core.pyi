@@ -1,6 +1,6 @@
 # Hand-written stubs of the compiled core, checked by `mypy.stubtest` (make lint).
 from os import PathLike
-from typing import Any
+from typing import Any, final
 
 import numpy as np
 import numpy.typing as npt
@@ -14,6 +14,7 @@ class FormatError(LayeranimError): ...
 F32 = npt.NDArray[np.float32]
 U32 = npt.NDArray[np.uint32]
 
+@final
 class TriMesh:
     def __new__(
         cls,
@@ -64,7 +65,7 @@ class TriMesh:
     def select_group(self, name: str) -> TriMesh: ...
     def select_faces(self, faces: npt.NDArray[Any]) -> TriMesh: ...
     def with_vertices(self, vertices: npt.NDArray[Any]) -> TriMesh: ...
-    def __eq__(self, other: object) -> bool: ...
+    def __eq__(self, value: object, /) -> bool: ...
 
 def triangulate_range_grid(
     points: npt.NDArray[Any],

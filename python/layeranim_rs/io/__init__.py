@@ -7,6 +7,7 @@ every writer is atomic (a temporary file in the same folder, then a rename), so 
 failed write leaves nothing behind.
 """
 
+from layeranim_rs.io.notes import FormatWarning
 from layeranim_rs.io.registry import load_mesh, mesh_formats, save_mesh
 
-__all__ = ["load_mesh", "mesh_formats", "save_mesh"]
+__all__ = ["FormatWarning", "load_mesh", "mesh_formats", "save_mesh"]

@@ -229,6 +229,8 @@ pub fn parse_obj(text: &str, path: &str, dir: Option<&Path>) -> Result<ObjLoad> 
     input.push_str(&body);
     drop(body);
 
+    // `..Default::default()` stays: tobj's optional features add fields.
+    #[allow(clippy::needless_update)]
     let options = tobj::LoadOptions {
         triangulate: true,
         single_index: false,

@@ -1,0 +1,41 @@
+"""``python -m layeranim_rs.bench [NAME...]``: run benchmark modules, print Markdown.
+
+Each benchmark is a module ``layeranim_rs.benchmarks.<name>`` with a ``main()`` that
+prints a Markdown table (peers measured in the same run). Without names, all run.
+"""
+
+from __future__ import annotations
+
+import importlib
+import pkgutil
+import sys
+from collections.abc import Sequence
+
+import layeranim_rs.benchmarks as _benchmarks
+
+
+def available() -> list[str]:
+    """Names of the benchmark modules present."""
+    return sorted(m.name for m in pkgutil.iter_modules(_benchmarks.__path__))
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    names = list(sys.argv[1:] if argv is None else argv)
+    known = available()
+    if any(n in ("-h", "--help") for n in names):
+        print(__doc__.strip())
+        print("\navailable:", ", ".join(known))
+        return 0
+    unknown = [n for n in names if n not in known]
+    if unknown:
+        print(f"unknown benchmark(s) {', '.join(unknown)}; available: {', '.join(known)}")
+        return 2
+    for name in names or known:
+        print(f"## {name}\n")
+        importlib.import_module(f"layeranim_rs.benchmarks.{name}").main()
+        print()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
