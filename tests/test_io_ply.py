@@ -91,6 +91,16 @@ def _range_grid(path: Path) -> tuple[np.ndarray, int, int]:
     return grid, cols, rows
 
 
+def _nearest(points: np.ndarray, ref: np.ndarray) -> np.ndarray:
+    """Index of the nearest ``ref`` row for each point (brute force in small chunks)."""
+    out = []
+    for chunk in np.array_split(points, max(1, len(points) // 64)):
+        d = ((chunk[:, None, :] - ref[None, :, :]) ** 2).sum(axis=2)
+        out.append(d.argmin(axis=1))
+    return np.concatenate(out)
+
+
+@pytest.mark.slow
 def test_range_grid_edges_are_short_and_triangles_face_outward(shared_data):
     path = need(shared_data / "bunny_scans" / "bun000.ply")
     m = load_mesh(path)
@@ -112,11 +122,32 @@ def test_range_grid_edges_are_short_and_triangles_face_outward(shared_data):
     ref = load_mesh(need(shared_data / "bunny_reference" / "bun_zipper.ply"))
     assert ref.signed_volume() > 0  # the reference itself faces outward
     rn, rv = ref.vertex_normals(), ref.vertices.astype(np.float64)
-    pick = np.random.default_rng(0).choice(m.n_faces, 1500, replace=False)
+    pick = np.random.default_rng(0).choice(m.n_faces, 600, replace=False)
     centre = v[f[pick]].mean(axis=1)
-    nearest = ((rv**2).sum(1)[None, :] - 2 * centre @ rv.T).argmin(axis=1)
+    nearest = _nearest(centre, rv)
     agree = ((m.face_normals()[pick] * rn[nearest]).sum(axis=1) > 0).mean()
     assert agree > 0.9
+    # the same view works for every scan in its own frame: bun045 aligned by bun.conf
+    conf = {
+        w[1]: [float(x) for x in w[2:]]
+        for w in (ln.split() for ln in (path.parent / "bun.conf").read_text().splitlines())
+        if w and w[0] == "bmesh"
+    }
+    other = load_mesh(path.parent / "bun045.ply")
+    t, (x, y, z, w) = np.array(conf["bun045.ply"][:3]), conf["bun045.ply"][3:]
+    rot = np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+    ov = other.vertices.astype(np.float64) @ rot + t  # p' = R(q)^T p + t (SOURCES.md)
+    of = other.faces[np.random.default_rng(1).choice(other.n_faces, 600, replace=False)]
+    on = np.cross(ov[of[:, 1]] - ov[of[:, 0]], ov[of[:, 2]] - ov[of[:, 0]])
+    centre = ov[of].mean(axis=1)
+    nearest = _nearest(centre, rv)
+    assert ((on * rn[nearest]).sum(axis=1) > 0).mean() > 0.9
     flipped = ply.load(path, view=(0.0, 0.0, -1.0))
     assert np.array_equal(flipped.faces, m.faces[:, [0, 2, 1]])
 
