@@ -165,6 +165,8 @@ def test_bad_files_name_file_and_line(tmp_path):
     assert ":5:" in msg
     msg = _bad(tmp_path, "trunc.obj", TRI[:-17].encode())  # cut inside the vt line
     assert ":4:" in msg
+    msg = _bad(tmp_path, "trunc2.obj", TRI[:-6].encode())  # cut inside the face
+    assert ":5:" in msg and "truncated" in msg
     msg = _bad(tmp_path, "binary.obj", b"v 0 0 0\n\xff\xfe\x00garbage")
     assert ":2" in msg and "byte 8" in msg and "UTF-8" in msg
 

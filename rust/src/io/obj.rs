@@ -170,6 +170,21 @@ pub fn parse_obj(text: &str, path: &str, dir: Option<&Path>) -> Result<ObjLoad> 
         body.push_str(line);
         body.push('\n');
     }
+    if !text.ends_with('\n') {
+        // A file cut inside its last face statement: name it rather than drop it.
+        let (n, last) = text.lines().enumerate().last().unwrap_or((0, ""));
+        let (w, rest) = first_word(last);
+        if w == "f" && rest.split_ascii_whitespace().count() < 3 {
+            return Err(parse_err(
+                path,
+                n + 1,
+                format!(
+                    "the file ends inside a face ('{}'): truncated?",
+                    last.trim()
+                ),
+            ));
+        }
+    }
     if s.nv == 0 {
         return Err(parse_err(
             path,
@@ -774,6 +789,8 @@ mod tests {
         assert!(e.to_string().starts_with("n.obj:2:"), "{e}");
         let e = parse_obj("v 0 0 0\nv nan 0 0\nv 0 1 0\nf 1 2 3\n", "nan.obj", None).unwrap_err();
         assert!(e.to_string().starts_with("nan.obj:2:"), "{e}");
+        let e = parse_obj("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2", "t.obj", None).unwrap_err();
+        assert!(e.to_string().starts_with("t.obj:4:"), "{e}");
         assert!(parse_obj("", "e.obj", None).is_err());
         assert!(parse_obj("# nothing\n", "e.obj", None).is_err());
     }
