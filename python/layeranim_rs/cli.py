@@ -15,10 +15,15 @@ from layeranim_rs import LayeranimError, __version__
 
 # Sub-command modules, in the order `layeranim --help` lists them.
 _COMMANDS = [
+    "demo",
     "info",
     "render",
     "fit",
     "view",
+    "build",
+    "animate",
+    "skeleton",
+    "motion",
 ]
 
 

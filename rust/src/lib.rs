@@ -21,6 +21,7 @@ pub mod math;
 pub mod mesh;
 pub mod render;
 pub mod simplify;
+pub mod skeleton;
 pub mod spatial;
 
 #[cfg(feature = "python")]
