@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 import layeranim_rs as la
-from layeranim_rs.web.adapter import load_skeleton, validate_motion
+from layeranim_rs.web.adapter import read_skeleton, validate_motion
 from layeranim_rs.web.server import Session, initial_skeleton, start
 
 
@@ -163,7 +163,7 @@ def test_post_saves_a_valid_skeleton_only(fit_server):
     good = dict(SKELETON, positions=[[0.0, 0.0, 0.0]] * 4)
     status, msg = raw(fit_server, f"/t/{t}/api/skeleton", "POST", json.dumps(good).encode())
     assert status == 200 and json.loads(msg)["saved"] == str(out)
-    assert load_skeleton(out)["positions"] == good["positions"]
+    assert read_skeleton(out)[0]["positions"] == good["positions"]
 
 
 def test_animated_layer_images_follow_the_frame():
@@ -284,14 +284,14 @@ def test_fit_page_drag_in_front_view_moves_joint_in_its_plane(browser, fit_serve
     wait_for(d, "return window.LA_STATE.dirty")
     d.find_element("id", "save").click()
     wait_for(d, "return window.LA_STATE.saves === 1")
-    saved = load_skeleton(fit_server.session.save_to)
+    saved = read_skeleton(fit_server.session.save_to)[0]
     moved = np.asarray(saved["positions"][j]) - np.asarray(SKELETON["positions"][j])
     f = front["focal"]
     # front view: right = +x, up = +y, depth (z) unchanged
     np.testing.assert_allclose(moved, [dx / f, -dy / f, 0.0], atol=1e-9)
     others = [i for i in range(4) if i != j]
-    for i in others:
-        assert saved["positions"][i] == SKELETON["positions"][i]
+    for i in others:  # unchanged (up to the offsets' round trip in the saved file)
+        np.testing.assert_allclose(saved["positions"][i], SKELETON["positions"][i], atol=1e-12)
     assert saved["names"] == SKELETON["names"] and saved["parents"] == SKELETON["parents"]
     # hierarchy-ordered list, indented by depth
     items = d.execute_script(
@@ -457,3 +457,69 @@ def test_view_command_serves_the_motion(tmp_path):
         base = url.rsplit("/", 1)[0]
         m = json.loads(_get(base + "/api/motion")[1])
         assert m["fps"] == 20.0 and len(m["frames"]) == 5
+
+
+# ------------------------------------------------------------- the project's skeleton
+
+
+def rotated_skeleton() -> la.Skeleton:
+    """Three joints whose rest rotations are not the identity (offsets in the
+    parents' rotated frames)."""
+    s, c = np.sin(np.pi / 8), np.cos(np.pi / 8)
+    rots = np.array([[0, 0, s, c], [s, 0, 0, c], [0, 0, 0, 1]], np.float64)
+    off = np.array([[0.1, 0.2, 0.3], [0.0, 0.5, 0.0], [0.0, 0.4, 0.1]], np.float64)
+    return la.Skeleton(["root", "mid", "tip"], [-1, 0, 1], off, rots)
+
+
+def test_simple_form_round_trips_through_the_project_skeleton(tmp_path):
+    from layeranim_rs.io import load_skeleton
+    from layeranim_rs.web.adapter import simple_to_skeleton, skeleton_to_simple, write_skeleton
+
+    sk = rotated_skeleton()
+    simple = skeleton_to_simple(sk)
+    np.testing.assert_allclose(simple["positions"], sk.rest_positions())
+    moved = dict(
+        simple, positions=[[x + 0.25 * i, y, z] for i, (x, y, z) in enumerate(simple["positions"])]
+    )
+    back = simple_to_skeleton(moved, like=sk)
+    np.testing.assert_allclose(back.rest_positions(), moved["positions"], atol=1e-12)
+    np.testing.assert_allclose(back.rest_rotations, sk.rest_rotations)
+    write_skeleton(moved, tmp_path / "s.json", like=sk)
+    again = load_skeleton(tmp_path / "s.json")
+    np.testing.assert_allclose(again.rest_positions(), moved["positions"], atol=1e-9)
+    assert read_skeleton(tmp_path / "s.json")[1] is not None  # the project's format
+    with pytest.raises(ValueError, match="differ"):
+        simple_to_skeleton(dict(moved, names=["a", "b", "c"]), like=sk)
+
+
+def test_fit_session_with_a_project_skeleton_saves_its_format(tmp_path):
+    from layeranim_rs.io import load_skeleton
+
+    sk = rotated_skeleton()
+    s = Session(
+        mode="fit", layers={"high-res": box_mesh()}, skeleton=sk, save_to=tmp_path / "o.json"
+    )
+    with start(s) as r:
+        body = dict(s.skeleton, positions=[[0.0, 0.0, 0.0], [0.0, 0.5, 0.0], [0.0, 0.9, 0.0]])
+        status, _ = raw(r, f"/t/{r.token}/api/skeleton", "POST", json.dumps(body).encode())
+    assert status == 200
+    saved = load_skeleton(tmp_path / "o.json")
+    np.testing.assert_allclose(saved.rest_positions(), body["positions"], atol=1e-9)
+    np.testing.assert_allclose(saved.rest_rotations, sk.rest_rotations)
+
+
+def test_viewer_reads_a_bvh_clip(shared_data):
+    from tests.conftest import need
+
+    from layeranim_rs.web.adapter import read_motion
+
+    path = need(shared_data / "mocap_bvh" / "cmu" / "02_01.bvh")
+    head = path.read_text().split("MOTION", 1)[1].split("\n")[:4]
+    n = int(next(x for x in head if x.startswith("Frames:")).split()[1])
+    dt = float(next(x for x in head if x.startswith("Frame Time:")).split()[2])
+    m = read_motion(path, scale="cmu")
+    assert m["fps"] == pytest.approx(1 / dt)
+    frames = np.asarray(m["frames"])
+    assert frames.shape[0] == n and frames.shape[2] == 3
+    assert len(m["names"]) == frames.shape[1] and m["parents"][0] == -1
+    assert 1.2 < np.ptp(frames[0, :, 1]) < 2.2, "a person, in metres"

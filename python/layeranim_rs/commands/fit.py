@@ -24,7 +24,11 @@ def register(sub: Any) -> None:
     )
     p.add_argument("mesh", metavar="MESH", help="high-res mesh file")
     p.add_argument("--control", metavar="C", help="control model mesh file")
-    p.add_argument("--skeleton", metavar="S.json", help="skeleton to start from (simple JSON)")
+    p.add_argument(
+        "--skeleton",
+        metavar="S",
+        help="skeleton to start from (.json, .bvh, .gltf/.glb, .mhskel)",
+    )
     p.add_argument(
         "--template",
         choices=["biped", "quadruped", "chain"],
@@ -36,7 +40,8 @@ def register(sub: Any) -> None:
         "-o",
         "--output",
         metavar="OUT.json",
-        help="where Save writes (default: the --skeleton file, else MESH.skeleton.json)",
+        help="where Save writes, .json or .bvh (default: the --skeleton file when it is "
+        ".json, else MESH.skeleton.json)",
     )
     p.add_argument("--port", type=int, default=0, help="port (default: a free one)")
     p.add_argument("--size", default="480x480", help="WIDTHxHEIGHT of each view")
@@ -64,20 +69,31 @@ def automatic_skeleton(mesh: Any, kind: str, up: str = "y") -> dict[str, Any]:
 def build_session(args: argparse.Namespace) -> Any:
     """The server session for these arguments (meshes, starting skeleton, output)."""
     from layeranim_rs.render import parse_size
-    from layeranim_rs.web.adapter import load_skeleton
+    from layeranim_rs.web.adapter import read_skeleton
     from layeranim_rs.web.server import Session
 
     mesh = load_mesh(args.mesh)
     layers = {"high-res": mesh}
     if args.control:
         layers["control"] = load_mesh(args.control)
+    like = None
     if args.skeleton:
-        skeleton = load_skeleton(args.skeleton)
+        skeleton, like = read_skeleton(args.skeleton)
     else:
         skeleton = automatic_skeleton(mesh, args.template, args.up)
-    out = Path(args.output or args.skeleton or Path(args.mesh).with_suffix(".skeleton.json"))
+    default = Path(args.mesh).with_suffix(".skeleton.json")
+    if args.skeleton and Path(args.skeleton).suffix.lower() == ".json":
+        default = Path(args.skeleton)
+    out = Path(args.output) if args.output else default
+    if out.suffix.lower() not in (".json", ".bvh"):
+        raise ValueError(f"{out}: the skeleton is saved as .json or .bvh")
     return Session(
-        mode="fit", layers=layers, skeleton=skeleton, save_to=out, size=parse_size(args.size)
+        mode="fit",
+        layers=layers,
+        skeleton=skeleton,
+        like=like,
+        save_to=out,
+        size=parse_size(args.size),
     )
 
 

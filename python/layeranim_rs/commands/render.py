@@ -52,13 +52,18 @@ def register(sub: Any) -> None:
         metavar="KIND",
         help="component | normal | attribute NAME (colour instead of shading the texture)",
     )
-    p.add_argument("--skeleton", metavar="S.json", help="skeleton to draw over the mesh")
+    p.add_argument(
+        "--skeleton", metavar="S", help="skeleton to draw (.json, .bvh, .gltf/.glb, .mhskel)"
+    )
     p.add_argument(
         "--skeleton-depth-test",
         action="store_true",
         help="hide the skeleton where the surface is in front (default: always on top)",
     )
-    p.add_argument("--motion", metavar="M.json", help="joint positions per frame (contact sheet)")
+    p.add_argument(
+        "--motion", metavar="M", help="motion (BVH, key-frame JSON, joint positions JSON)"
+    )
+    p.add_argument("--scale", default="1", help="length scale or unit of the motion (m, cm…)")
     p.add_argument("--frames", metavar="A:B:STEP", help="frames of the motion to show")
     p.add_argument("--perspective", action="store_true", help="perspective instead of orthographic")
     p.add_argument(
@@ -146,7 +151,8 @@ def _texture(args: argparse.Namespace, mesh: Any) -> Path | None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from layeranim_rs.web.adapter import load_motion, load_skeleton
+    from layeranim_rs.commands.view import _scale
+    from layeranim_rs.web.adapter import read_motion, read_skeleton
 
     mesh = load_mesh(args.mesh)
     size = parse_size(args.size)
@@ -166,11 +172,11 @@ def run(args: argparse.Namespace) -> int:
         tex = _texture(args, mesh)
         if tex is not None:
             opts["texture"] = tex
-    skeleton = load_skeleton(args.skeleton) if args.skeleton else None
+    skeleton = read_skeleton(args.skeleton)[0] if args.skeleton else None
     if args.frames and not args.motion:
         raise ValueError("--frames needs --motion")
     if args.motion:
-        motion = load_motion(args.motion)
+        motion = read_motion(args.motion, scale=_scale(args.scale))
         frames = parse_frames(args.frames or "::1", len(motion["frames"]))
         if len(frames) > 400:
             raise ValueError(f"{len(frames)} frames is too many for one sheet; use a STEP")

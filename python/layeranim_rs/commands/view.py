@@ -24,9 +24,11 @@ def register(sub: Any) -> None:
     p.add_argument(
         "--motion",
         required=True,
-        metavar="M.json",
-        help='joint world positions per frame: {"fps", "names", "parents", "frames"}',
+        metavar="M",
+        help="motion: BVH, key-frame JSON, or joint world positions per frame "
+        '({"fps", "names", "parents", "frames"})',
     )
+    p.add_argument("--scale", default="1", help="length scale or unit of the motion (m, cm…)")
     p.add_argument("--control", metavar="C", help="control model mesh file")
     p.add_argument("--port", type=int, default=0, help="port (default: a free one)")
     p.add_argument("--size", default="640x480", help="WIDTHxHEIGHT of the view")
@@ -36,13 +38,23 @@ def register(sub: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from layeranim_rs.render import parse_size
-    from layeranim_rs.web.adapter import load_motion
+    from layeranim_rs.web.adapter import read_motion
     from layeranim_rs.web.server import Session, serve
 
     layers = {"high-res": load_mesh(args.mesh)}
     if args.control:
         layers["control"] = load_mesh(args.control)
     session = Session(
-        mode="view", layers=layers, motion=load_motion(args.motion), size=parse_size(args.size)
+        mode="view",
+        layers=layers,
+        motion=read_motion(args.motion, scale=_scale(args.scale)),
+        size=parse_size(args.size),
     )
     return serve(session, port=args.port, open_browser=not args.no_browser)
+
+
+def _scale(text: str) -> float | str:
+    try:
+        return float(text)
+    except ValueError:
+        return text

@@ -146,3 +146,108 @@ def load_motion(path: str | os.PathLike[str]) -> SimpleMotion:
     except json.JSONDecodeError as e:
         raise ValueError(f"{p}:{e.lineno}: not JSON ({e.msg})") from None
     return validate_motion(d, str(p))
+
+
+# ------------------------------------------------------------- the project's types
+
+
+def _rotate(q: Any, v: Any) -> Any:
+    """Rotate vectors ``v (…, 3)`` by unit quaternions ``q (…, 4)`` (x, y, z, w)."""
+    import numpy as np
+
+    q = np.asarray(q, dtype=np.float64)
+    v = np.asarray(v, dtype=np.float64)
+    u, w = q[..., :3], q[..., 3:4]
+    t = 2.0 * np.cross(u, v)
+    return v + w * t + np.cross(u, t)
+
+
+def simple_to_skeleton(simple: SimpleSkeleton, like: Any = None) -> Any:
+    """A :class:`layeranim_rs.Skeleton` whose rest joints sit at the simple skeleton's
+    world positions. The rest rotations are those of ``like`` (a Skeleton with the
+    same joints; identity when None), and the offsets are expressed in each parent's
+    rest frame, so the rest pose of the result has exactly these world positions."""
+    import numpy as np
+
+    from layeranim_rs._core import Pose, Skeleton
+
+    d = validate_skeleton(simple)
+    p = np.asarray(d["positions"], dtype=np.float64)
+    n = len(p)
+    if like is not None:
+        if list(like.names) != d["names"] or list(like.parents) != d["parents"]:
+            raise ValueError("the skeleton's joints differ from the one it replaces")
+        rots = np.asarray(like.rest_rotations, dtype=np.float64)
+        _, world = like.fk(Pose.rest(like))
+        world = np.asarray(world, dtype=np.float64)
+    else:
+        rots = np.tile([0.0, 0.0, 0.0, 1.0], (n, 1))
+        world = rots
+    off = p.copy()
+    for i, q in enumerate(d["parents"]):
+        if q >= 0:
+            inv = world[q] * np.array([-1.0, -1.0, -1.0, 1.0])
+            off[i] = _rotate(inv, p[i] - p[q])
+    return Skeleton(d["names"], d["parents"], np.ascontiguousarray(off), np.ascontiguousarray(rots))
+
+
+def read_skeleton(path: str | os.PathLike[str]) -> tuple[SimpleSkeleton, Any]:
+    """Any skeleton file → (simple form, the project's Skeleton or None).
+
+    ``.json`` files in the simple form are read as such; every other file (the
+    layeranim skeleton JSON, BVH, glTF, MakeHuman) through ``layeranim_rs.io``."""
+    p = Path(path)
+    if p.suffix.lower() == ".json":
+        try:
+            d = json.loads(p.read_text(encoding="utf-8"))
+        except json.JSONDecodeError as e:
+            raise ValueError(f"{p}:{e.lineno}: not JSON ({e.msg})") from None
+        if isinstance(d, dict) and "positions" in d:
+            return validate_skeleton(d, str(p)), None
+    from layeranim_rs.io import load_skeleton as load_project_skeleton
+
+    sk = load_project_skeleton(p)
+    return skeleton_to_simple(sk), sk
+
+
+def write_skeleton(
+    simple: SimpleSkeleton, path: str | os.PathLike[str], like: Any = None
+) -> SimpleSkeleton:
+    """Write the skeleton in the project's format chosen by suffix (``.json`` =
+    layeranim skeleton JSON, ``.bvh``), atomically; returns the simple form."""
+    from layeranim_rs.io import save_skeleton as save_project_skeleton
+
+    d = validate_skeleton(simple)
+    save_project_skeleton(simple_to_skeleton(d, like), path)
+    return d
+
+
+def motion_to_simple(motion: Any) -> SimpleMotion:
+    """The simple form of a :class:`layeranim_rs.motion.Motion` (or a simple dict)."""
+    if isinstance(motion, dict):
+        return validate_motion(motion)
+    sk = motion.skeleton
+    return validate_motion(
+        {
+            "fps": float(motion.fps),
+            "names": list(sk.names),
+            "parents": list(sk.parents),
+            "frames": motion.joint_positions().tolist(),
+        }
+    )
+
+
+def read_motion(path: str | os.PathLike[str], scale: float | str = 1.0) -> SimpleMotion:
+    """Any motion file → simple form: a simple-form ``.json``, else BVH or key-frame
+    JSON through ``layeranim_rs.motion.load_motion`` (``scale``: number or unit)."""
+    p = Path(path)
+    if p.suffix.lower() == ".json":
+        try:
+            d = json.loads(p.read_text(encoding="utf-8"))
+        except json.JSONDecodeError as e:
+            raise ValueError(f"{p}:{e.lineno}: not JSON ({e.msg})") from None
+        if isinstance(d, dict) and isinstance(d.get("frames"), list) and "format" not in d:
+            return validate_motion(d, str(p))
+    from layeranim_rs.motion import load_motion as load_project_motion
+
+    return motion_to_simple(load_project_motion(p, scale=scale))

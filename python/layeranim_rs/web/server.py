@@ -42,9 +42,9 @@ from layeranim_rs.render import fit_camera, render_image
 from layeranim_rs.web.adapter import (
     SimpleMotion,
     SimpleSkeleton,
-    save_skeleton,
     skeleton_to_simple,
     validate_skeleton,
+    write_skeleton,
 )
 
 STATIC = Path(__file__).parent / "static"
@@ -69,7 +69,9 @@ class Session:
     """What one run serves.
 
     ``layers``: name → mesh ("high-res", "control"); ``skeleton``: anything
-    :func:`skeleton_to_simple` accepts; ``save_to``: where POST api/skeleton writes;
+    :func:`skeleton_to_simple` accepts (a :class:`layeranim_rs.Skeleton` is kept as
+    ``like``, so a save keeps its rest rotations); ``save_to``: where POST
+    api/skeleton writes (the project's skeleton format by suffix, .json or .bvh);
     ``motion``: simple motion dict; ``animate``: layer name → function(frame) →
     ``(n, 3)`` positions, for layers that move with the motion.
     """
@@ -81,6 +83,7 @@ class Session:
     motion: SimpleMotion | None = None
     animate: dict[str, Callable[[int], np.ndarray]] = field(default_factory=dict)
     size: tuple[int, int] = (480, 480)
+    like: Any = None
     saved: int = 0
     _cache: dict[tuple[str, str, int], bytes] = field(default_factory=dict)
     _lock: threading.Lock = field(default_factory=threading.Lock)
@@ -91,6 +94,8 @@ class Session:
         if not self.layers:
             raise ValueError("a session needs at least one mesh layer")
         if self.skeleton is not None:
+            if not isinstance(self.skeleton, dict) and self.like is None:
+                self.like = self.skeleton
             self.skeleton = skeleton_to_simple(self.skeleton)
         self._bounds = self._compute_bounds()
 
@@ -180,7 +185,7 @@ class Session:
             raise ValueError("posted skeleton has different joints than the served one")
         if self.save_to is None:
             raise ValueError("this session has no output path to save to")
-        save_skeleton(sk, self.save_to)
+        write_skeleton(sk, self.save_to, like=self.like)
         self.skeleton = sk
         self.saved += 1
         return {"saved": str(self.save_to), "joints": len(sk["names"])}
