@@ -77,3 +77,19 @@ def frame(mesh: TriMesh, k: int) -> np.ndarray:
 
 def frames(mesh: TriMesh, n: int) -> np.ndarray:
     return np.stack([frame(mesh, k) for k in range(n)])
+
+
+def with_texture(mesh: TriMesh, texture: str, material: str = "material_0") -> TriMesh:
+    """``mesh`` naming ``texture`` (the Spot OBJ has UVs but no .mtl)."""
+    return TriMesh(
+        mesh.vertices,
+        mesh.faces,
+        uvs=mesh.uvs,
+        uv_faces=mesh.uv_faces,
+        face_groups=mesh.face_groups,
+        group_names=mesh.group_names,
+        attributes=mesh.attributes,
+        material_library=mesh.material_library,
+        material_name=mesh.material_name or material,
+        texture=texture,
+    )

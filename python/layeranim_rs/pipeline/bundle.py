@@ -317,8 +317,8 @@ class _Reader:
         raw = self.read_member(zf, info, info.file_size)
         try:
             m = json.loads(raw)
-        except (UnicodeDecodeError, json.JSONDecodeError) as e:
-            raise self.err("manifest", f"{MANIFEST} is not valid JSON ({e})") from e
+        except (UnicodeDecodeError, json.JSONDecodeError) as err:
+            raise self.err("manifest", f"{MANIFEST} is not valid JSON ({err})") from err
         if not isinstance(m, dict):
             raise self.err("manifest", f"{MANIFEST} must be a JSON object")
         if m.get("format") != FORMAT:
@@ -375,10 +375,10 @@ def load_bundle(path: str | os.PathLike[str], max_total_bytes: int = MAX_TOTAL_B
         raise FileNotFoundError(f"{p}: no such file")
     try:
         zf = zipfile.ZipFile(p, "r")
-    except (zipfile.BadZipFile, EOFError, ValueError, OSError) as e:
-        if isinstance(e, FileNotFoundError | PermissionError):
+    except (zipfile.BadZipFile, EOFError, ValueError, OSError) as err:
+        if isinstance(err, FileNotFoundError | PermissionError):
             raise
-        raise r.err("not-zip", f"truncated or not a zip ({e})") from e
+        raise r.err("not-zip", f"truncated or not a zip ({err})") from err
     with zf:
         infos: dict[str, zipfile.ZipInfo] = {}
         for info in zf.infolist():
