@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import struct
+import warnings
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -108,8 +109,24 @@ def test_pc2_reader_rejects_bad_files(tmp_path: Path) -> None:
 
 
 def load_glb(path: Path) -> tuple[Any, Any]:
+    """Load with pygltflib, run its validator and the structural checks of the spec
+    (aligned views inside the buffer, sampler key counts); return (gltf, accessor
+    decoder)."""
+    from pygltflib.validator import validate
+
     g = pygltflib.GLTF2().load(str(path))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # "provisional function"
+        assert validate(g, warning=True) == []
     blob = g.binary_blob()
+    assert len(g.buffers) == 1 and 0 <= len(blob) - g.buffers[0].byteLength < 4
+    for bv in g.bufferViews:
+        assert bv.byteOffset % 4 == 0 and bv.byteOffset + bv.byteLength <= len(blob)
+    for anim in g.animations:
+        for s in anim.samplers:
+            n_in, n_out = g.accessors[s.input].count, g.accessors[s.output].count
+            assert g.accessors[s.input].min and g.accessors[s.input].max
+            assert n_out % n_in == 0
 
     def acc(i: int) -> np.ndarray:
         a = g.accessors[i]

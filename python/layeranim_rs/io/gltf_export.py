@@ -167,8 +167,15 @@ def _check_frame(k: int, v: Any, n_vertices: int) -> npt.NDArray[np.float32]:
     return a
 
 
+def _unit_normals(n: npt.NDArray[np.float32]) -> npt.NDArray[np.float32]:
+    """glTF requires unit normals: isolated vertices (zero normal, SPEC §1) get +Y."""
+    n = np.array(n, dtype=np.float32)
+    n[np.linalg.norm(n, axis=1) < 0.5] = (0.0, 1.0, 0.0)
+    return n
+
+
 def _normals(mesh: TriMesh, v: npt.NDArray[np.float32]) -> npt.NDArray[np.float32]:
-    return mesh.with_vertices(np.ascontiguousarray(v)).vertex_normals()
+    return _unit_normals(mesh.with_vertices(np.ascontiguousarray(v)).vertex_normals())
 
 
 def export_glb(
@@ -205,6 +212,8 @@ def export_glb(
     limit = min(int(max_bytes), GLB_LIMIT - (1 << 20))
     out = Path(path)
     tex = texture_of(mesh, mesh_path, texture)
+    if mesh.uvs is None:
+        tex = None  # nothing to map it with
     if tex is not None and tex.mime is None:
         raise ValueError(
             f"texture {tex.name!r} is neither PNG nor JPEG (the image types glTF allows); "
@@ -273,7 +282,7 @@ def _build(
 ) -> tuple[dict[str, Any], int]:
     n = mesh.n_vertices
     rest = mesh.vertices[vmap]
-    rest_n = mesh.vertex_normals()[vmap]
+    rest_n = _unit_normals(mesh.vertex_normals())[vmap]
     base: dict[str, int] = {
         "POSITION": buf.accessor(rest, "VEC3", _ARRAY_BUFFER, bounds=True),
         "NORMAL": buf.accessor(rest_n, "VEC3", _ARRAY_BUFFER),
@@ -313,7 +322,9 @@ def _build(
                 a = _check_frame(k, v, n)
                 t = {"POSITION": buf.accessor(a[vmap] - rest, "VEC3", _ARRAY_BUFFER, True)}
                 if normals:
-                    t["NORMAL"] = buf.accessor(_normals(mesh, a)[vmap] - rest_n, "VEC3")
+                    t["NORMAL"] = buf.accessor(
+                        _normals(mesh, a)[vmap] - rest_n, "VEC3", _ARRAY_BUFFER
+                    )
                 targets.append(t)
                 names.append(f"frame_{k + 1:04d}")
                 count += 1
