@@ -7,7 +7,8 @@
   material) and ``name.pc2`` (the frames as a point cache, in the same vertex order)
   for Blender's *Mesh Cache* modifier.
 
-The OBJ text itself is written by the Rust core (``layeranim_rs.save_mesh``). Each
+The OBJ text itself comes from the Rust core (``obj_dumps``, as ``save_mesh``
+uses). Each
 file is written atomically; if the export fails or is interrupted (Ctrl-C), the
 files it had already written are removed again.
 """
@@ -24,7 +25,7 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from layeranim_rs._core import TriMesh
+from layeranim_rs._core import TriMesh, obj_dumps
 from layeranim_rs.io.atomic import write_bytes
 from layeranim_rs.io.pc2 import PC2Writer
 from layeranim_rs.io.registry import save_mesh
@@ -124,13 +125,17 @@ def export_obj_sequence(
     ):
         _place_texture(out, tex, created)
         mtl = out / f"{name}.mtl"
-        mtl_existed = mtl.exists()
         for k, v in enumerate(it):
             p = out / f"{name}_{start + k:0{digits}d}.obj"
-            save_mesh(template.with_vertices(np.ascontiguousarray(v, dtype=np.float32)), p)
+            m = template.with_vertices(np.ascontiguousarray(v, dtype=np.float32))
+            obj_text, mtl_text = obj_dumps(m, mtl.name, template.texture)
+            if k == 0 and mtl_text is not None:
+                # one shared material library, written once
+                if not mtl.exists():
+                    created.append(mtl)
+                write_bytes(mtl, mtl_text.encode())
+            write_bytes(p, obj_text.encode())
             created.append(p)
-            if k == 0 and not mtl_existed and mtl.exists():
-                created.append(mtl)
             paths.append(p)
             bar.update()
     return paths

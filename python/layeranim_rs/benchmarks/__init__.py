@@ -1,0 +1,1 @@
+"""Benchmarks: one module per topic with a ``main()`` printing a Markdown table."""
