@@ -433,3 +433,35 @@ def test_spot_keeps_texture_and_uvs(shared_data: Path, tmp_path: Path) -> None:
     np.testing.assert_array_equal(b.highres.uv_faces, mesh.uv_faces)
     assert b.texture is not None
     assert b.texture.data == (shared_data / "spot" / "spot_texture.png").read_bytes()
+
+
+def test_cli_bundle_check_and_extract(
+    saved: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from layeranim_rs.cli import main
+
+    assert main(["bundle", "check", str(saved), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["highres"] == {"vertices": 48, "faces": 80, "uvs": True}
+    assert info["texture"] == "skin.png" and info["deformer"] == "joint_plane"
+    try:
+        import layeranim_rs.io.obj  # noqa: F401
+    except ImportError:
+        pass
+    else:
+        out = tmp_path / "x"
+        assert main(["bundle", "extract", str(saved), str(out)]) == 0
+        assert sorted(p.name for p in out.iterdir()) == [
+            "control.obj",
+            "highres.mtl",
+            "highres.obj",
+            "metadata.json",
+            "skeleton.json",
+            "skin.png",
+        ]
+        assert (out / "skin.png").read_bytes() == png_bytes()
+    bad = tmp_path / "bad.lam"
+    bad.write_bytes(saved.read_bytes()[:100])
+    capsys.readouterr()
+    assert main(["bundle", "check", str(bad)]) == 1
+    assert "truncated or not a zip" in capsys.readouterr().err

@@ -452,3 +452,50 @@ def test_spot_keeps_texture_through_pc2_and_obj(shared_data: Path, tmp_path: Pat
     for k in range(2):
         np.testing.assert_array_equal(rest.with_vertices(cache.frames[k]).vertices, fr[k])
     np.testing.assert_array_equal(load_mesh(seq).vertices, fr[1])
+
+
+# ------------------------------------------------------------------ dispatch and CLI
+
+
+def test_export_animation_by_suffix(tmp_path: Path) -> None:
+    obj_io_available()
+    from layeranim_rs.io.animation import export_animation
+
+    mesh, mesh_path = textured(tmp_path)
+    fr = frames(mesh, 3)
+    out = tmp_path / "out"
+    out.mkdir()
+    (glb,) = export_animation(out / "a.glb", mesh, fr, fps=10.0, mesh_path=mesh_path)
+    assert load_glb(glb)[0].extras["fps"] == 10.0
+    pc2, obj = export_animation(out / "b.pc2", mesh, fr, fps=10.0, mesh_path=mesh_path)
+    assert (pc2.name, obj.name) == ("b.pc2", "b.obj")
+    seq = export_animation(f"{out / 'seq'}/", mesh, fr, mesh_path=mesh_path, progress=False)
+    assert [p.name for p in seq] == ["frame_0001.obj", "frame_0002.obj", "frame_0003.obj"]
+    with pytest.raises(ValueError, match=r"unknown animation format '\.fbx'"):
+        export_animation(out / "a.fbx", mesh, fr)
+    with pytest.raises(TypeError):
+        export_animation(out / "c.glb", mesh, fr, colour="red")
+
+
+def test_cli_convert_pc2_to_glb(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    obj_io_available()
+    from layeranim_rs.cli import main
+    from layeranim_rs.io.obj_sequence import export_pc2_with_obj
+
+    mesh, mesh_path = textured(tmp_path)
+    fr = frames(mesh, 4)
+    obj, pc2 = export_pc2_with_obj(tmp_path / "walk", mesh, fr, mesh_path=mesh_path)
+    out = tmp_path / "walk.glb"
+    assert main(["convert", str(obj), str(pc2), "-o", str(out), "--fps", "8"]) == 0
+    assert "wrote 4 frames" in capsys.readouterr().out
+    g, acc = load_glb(out)
+    vmap, _, _ = split_seams(mesh)
+    prim = g.meshes[0].primitives[0]
+    for k in range(4):
+        pos = acc(prim.attributes.POSITION) + acc(prim.targets[k]["POSITION"])
+        np.testing.assert_allclose(pos, fr[k][vmap], atol=1e-6)
+    assert g.images[0].mimeType == "image/png"  # texture carried via the rest OBJ's .mtl
+    # a cache that does not match the mesh is refused with both counts named
+    write_pc2(tmp_path / "short.pc2", np.zeros((2, 5, 3)))
+    assert main(["convert", str(obj), str(tmp_path / "short.pc2"), "-o", str(out)]) == 1
+    assert "5 points per sample" in capsys.readouterr().err
