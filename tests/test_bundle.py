@@ -465,3 +465,27 @@ def test_cli_bundle_check_and_extract(
     capsys.readouterr()
     assert main(["bundle", "check", str(bad)]) == 1
     assert "truncated or not a zip" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "dtype", ["<f4", "<f8", "|u1", "<u2", "<u4", "<u8", "|i1", "<i2", "<i4", "<i8", "|b1"]
+)
+def test_every_allowed_dtype_round_trips(tmp_path: Path, dtype: str) -> None:
+    b = make_bundle()
+    n = b.highres.n_vertices
+    a = (np.arange(n * 2).reshape(n, 2) % 7).astype(dtype)
+    b.surface_binding["extra"] = a
+    save_bundle(b, tmp_path / "m.lam")
+    got = load_bundle(tmp_path / "m.lam").surface_binding["extra"]
+    assert got.dtype == np.dtype(dtype)
+    np.testing.assert_array_equal(got, a)
+
+
+def test_big_endian_input_is_stored_little_endian(tmp_path: Path) -> None:
+    b = make_bundle()
+    d = b.surface_binding["d"].astype(">f8")
+    b.surface_binding["d"] = d
+    save_bundle(b, tmp_path / "m.lam")
+    got = load_bundle(tmp_path / "m.lam").surface_binding["d"]
+    assert got.dtype.str == "<f8"
+    np.testing.assert_array_equal(got, d)

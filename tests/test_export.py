@@ -12,6 +12,9 @@ from typing import Any
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
 
 from animated_mesh import cylinder, frame, frames, png_bytes, with_texture
 from conftest import need
@@ -499,3 +502,30 @@ def test_cli_convert_pc2_to_glb(tmp_path: Path, capsys: pytest.CaptureFixture[st
     write_pc2(tmp_path / "short.pc2", np.zeros((2, 5, 3)))
     assert main(["convert", str(obj), str(tmp_path / "short.pc2"), "-o", str(out)]) == 1
     assert "5 points per sample" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------ properties
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    arrays(
+        np.float32,
+        st.tuples(st.integers(0, 5), st.integers(0, 7), st.just(3)),
+        elements=st.floats(-1e6, 1e6, width=32),
+    ),
+    st.floats(-1024, 1024, width=32),
+    st.floats(0.125, 8, width=32),
+)
+def test_pc2_round_trip_property(a: np.ndarray, start: float, rate: float) -> None:
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as d:
+        p = Path(d) / "p.pc2"
+        with PC2Writer(p, a.shape[1], start, rate) as w:
+            for v in a:
+                w.write_frame(v)
+        pc = read_pc2(p)
+        assert pc.frames.shape == a.shape
+        np.testing.assert_array_equal(pc.frames, a)
+        assert (pc.start_frame, pc.sample_rate) == (start, rate)
