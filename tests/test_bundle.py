@@ -32,10 +32,11 @@ def make_bundle() -> Bundle:
         texture=Texture("skin.png", png_bytes()),
         control=control,
         skeleton={"joints": [{"name": "root", "parent": None, "offset": [0, 0, 0]}]},
-        surface_binding={
-            "triangle": rng.integers(0, control.n_faces, n).astype(np.uint32),
-            "alpha_beta": rng.random((n, 2)),
-            "d": rng.standard_normal(n),
+        surface_binding={  # the names SurfaceBinding.save uses
+            "faces": rng.integers(0, control.n_faces, n).astype(np.uint32),
+            "alpha_beta": rng.random((n, 2)).astype(np.float32),
+            "offsets": rng.standard_normal(n),
+            "fallback": np.array([3, 17], dtype=np.uint32),
         },
         skeleton_binding={
             "segment": np.zeros(control.n_vertices, dtype=np.int32),
@@ -99,7 +100,7 @@ def test_minimal_bundle(tmp_path: Path) -> None:
 
 def test_save_is_atomic_and_rejects_bad_input(tmp_path: Path) -> None:
     b = make_bundle()
-    b.surface_binding["d"] = np.zeros(3)
+    b.surface_binding["offsets"] = np.zeros(3)
     with pytest.raises(ValueError, match="one per high-res vertex"):
         save_bundle(b, tmp_path / "bad.lam")
     b = make_bundle()
@@ -309,8 +310,8 @@ def test_pickle_refused(saved: Path, tmp_path: Path) -> None:
     n = make_bundle().highres.n_vertices
 
     def edit(m: dict[str, bytes], j: dict[str, Any]) -> None:
-        m["surface_binding/d.npy"] = npy(np.array([{"x": 1}] * n, dtype=object), True)
-        entry(j, "surface_binding/d.npy")["dtype"] = "|O"
+        m["surface_binding/offsets.npy"] = npy(np.array([{"x": 1}] * n, dtype=object), True)
+        entry(j, "surface_binding/offsets.npy")["dtype"] = "|O"
 
     rejects(rewrite(saved, tmp_path / "x.lam", edit), "pickle", "would need pickle")
 
@@ -361,11 +362,11 @@ def test_uv_index_out_of_range(saved: Path, tmp_path: Path) -> None:
 
 def test_binding_length_mismatch(saved: Path, tmp_path: Path) -> None:
     def edit(m: dict[str, bytes], j: dict[str, Any]) -> None:
-        m["surface_binding/d.npy"] = npy(np.zeros(5))
-        entry(j, "surface_binding/d.npy")["shape"] = [5]
+        m["surface_binding/offsets.npy"] = npy(np.zeros(5))
+        entry(j, "surface_binding/offsets.npy")["shape"] = [5]
 
     bad = rewrite(saved, tmp_path / "x.lam", edit)
-    rejects(bad, "length", "surface_binding/d.npy has 5 rows; expected 48 .one per high-res")
+    rejects(bad, "length", "surface_binding/offsets.npy has 5 rows; expected 48 .one per high-res")
 
 
 def test_skeleton_binding_length_mismatch(saved: Path, tmp_path: Path) -> None:
@@ -379,22 +380,30 @@ def test_skeleton_binding_length_mismatch(saved: Path, tmp_path: Path) -> None:
 
 def test_binding_triangle_out_of_range(saved: Path, tmp_path: Path) -> None:
     def edit(m: dict[str, bytes], j: dict[str, Any]) -> None:
-        t = np.load(io.BytesIO(m["surface_binding/triangle.npy"]))
+        t = np.load(io.BytesIO(m["surface_binding/faces.npy"]))
         t[7] = 16  # the control cylinder has 16 triangles
-        m["surface_binding/triangle.npy"] = npy(t)
+        m["surface_binding/faces.npy"] = npy(t)
 
     bad = rewrite(saved, tmp_path / "x.lam", edit)
-    rejects(bad, "index", "triangle.npy row 7 has index 16, out of range for 16 control triangles")
+    rejects(bad, "index", "faces.npy row 7 has index 16, out of range for 16 control triangles")
+
+
+def test_vertex_list_out_of_range(saved: Path, tmp_path: Path) -> None:
+    def edit(m: dict[str, bytes], j: dict[str, Any]) -> None:
+        m["surface_binding/fallback.npy"] = npy(np.array([3, 48], dtype=np.uint32))
+
+    bad = rewrite(saved, tmp_path / "x.lam", edit)
+    rejects(bad, "index", "fallback.npy row 1 has index 48, out of range for 48 high-res")
 
 
 def test_non_finite(saved: Path, tmp_path: Path) -> None:
     def edit(m: dict[str, bytes], j: dict[str, Any]) -> None:
-        d = np.load(io.BytesIO(m["surface_binding/d.npy"]))
+        d = np.load(io.BytesIO(m["surface_binding/offsets.npy"]))
         d[9] = np.nan
-        m["surface_binding/d.npy"] = npy(d)
+        m["surface_binding/offsets.npy"] = npy(d)
 
     bad = rewrite(saved, tmp_path / "x.lam", edit)
-    rejects(bad, "non-finite", "surface_binding/d.npy has a NaN or infinity at row 9")
+    rejects(bad, "non-finite", "surface_binding/offsets.npy has a NaN or infinity at row 9")
 
 
 def test_bad_json_member(saved: Path, tmp_path: Path) -> None:
@@ -483,9 +492,9 @@ def test_every_allowed_dtype_round_trips(tmp_path: Path, dtype: str) -> None:
 
 def test_big_endian_input_is_stored_little_endian(tmp_path: Path) -> None:
     b = make_bundle()
-    d = b.surface_binding["d"].astype(">f8")
-    b.surface_binding["d"] = d
+    d = b.surface_binding["offsets"].astype(">f8")
+    b.surface_binding["offsets"] = d
     save_bundle(b, tmp_path / "m.lam")
-    got = load_bundle(tmp_path / "m.lam").surface_binding["d"]
+    got = load_bundle(tmp_path / "m.lam").surface_binding["offsets"]
     assert got.dtype.str == "<f8"
     np.testing.assert_array_equal(got, d)

@@ -62,6 +62,7 @@ __all__ = [
     "SURFACE_FACE_KEYS",
     "Bundle",
     "BundleError",
+    "is_vertex_list",
     "load_bundle",
     "save_bundle",
 ]
@@ -76,6 +77,15 @@ MAX_TOTAL_BYTES = 4 << 30
 MAX_MEMBERS = 10_000
 #: surface-binding arrays with these names hold control-model triangle indices
 SURFACE_FACE_KEYS = frozenset({"face", "faces", "triangle", "triangles", "tri"})
+
+
+def is_vertex_list(key: str) -> bool:
+    """Binding arrays named ``fallback`` or ``*_vertices`` are lists of row (vertex)
+    indices of any length, e.g. the vertices bound by the Euclidean fallback; every
+    other binding array has one row per bound vertex."""
+    return key == "fallback" or key.endswith("_vertices")
+
+
 _ALLOWED_DTYPES = frozenset(
     {"<f4", "<f8", "|u1", "<u2", "<u4", "<u8", "|i1", "<i2", "<i4", "<i8", "|b1"}
 )
@@ -102,9 +112,9 @@ class Bundle:
     - ``skeleton``: the skeleton as a JSON object (stored as is).
     - ``surface_binding``: arrays with one row per high-res vertex (point-to-surface
       mapping onto ``control``; integer arrays named in :data:`SURFACE_FACE_KEYS`
-      hold control triangle indices).
+      hold control triangle indices), or vertex lists (:func:`is_vertex_list`).
     - ``skeleton_binding``: arrays with one row per control vertex (point-to-line
-      mapping onto the skeleton).
+      mapping onto the skeleton), or vertex lists.
     - ``deformer``: the deformer choice ("joint_plane", "lbs", "dqs", …).
     - ``units``, ``provenance`` (JSON: where the data came from, the steps and their
       parameters) and free ``metadata`` (JSON).
@@ -208,14 +218,14 @@ def save_bundle(bundle: Bundle, path: str | os.PathLike[str]) -> None:
         raise TypeError("bundle.highres must be a TriMesh")
     n_high = b.highres.n_vertices
     for key, a in b.surface_binding.items():
-        if np.shape(a)[:1] != (n_high,):
+        if not is_vertex_list(key) and np.shape(a)[:1] != (n_high,):
             raise ValueError(
                 f"surface_binding[{key!r}] has shape {np.shape(a)}; expected {n_high} rows "
                 "(one per high-res vertex)"
             )
     if b.control is not None:
         for key, a in b.skeleton_binding.items():
-            if np.shape(a)[:1] != (b.control.n_vertices,):
+            if not is_vertex_list(key) and np.shape(a)[:1] != (b.control.n_vertices,):
                 raise ValueError(
                     f"skeleton_binding[{key!r}] has shape {np.shape(a)}; expected "
                     f"{b.control.n_vertices} rows (one per control vertex)"
@@ -617,7 +627,11 @@ def _binding(
         a = values.get(name)
         if not isinstance(a, np.ndarray):
             raise r.err("missing", f"required member {name} is not in the bundle")
-        if a.ndim == 0 or len(a) != n_rows:
+        if is_vertex_list(k):
+            if a.ndim != 1:
+                raise r.err("shape", f"member {name} has shape {a.shape}; expected (k,)")
+            _indices(r, name, a, n_rows, f"{what}s")
+        elif a.ndim == 0 or len(a) != n_rows:
             raise r.err(
                 "length",
                 f"member {name} has {a.shape[0] if a.ndim else 0} rows; expected {n_rows} "
