@@ -1,1 +1,2 @@
-"""The pipeline: scan-to-rig and animate steps, and the layered model bundle."""
+"""The scan-to-rig and animation pipeline: library models, fitting, the layered
+model bundle, and the build / animate / demo steps."""
