@@ -1,1 +1,1 @@
-"""Benchmarks: one module per topic with a ``main()`` printing a Markdown table."""
+"""Benchmarks printing Markdown tables (``python -m layeranim_rs.benchmarks.<name>``)."""
