@@ -131,17 +131,29 @@ def load_glb(path: Path) -> tuple[Any, Any]:
             assert g.accessors[s.input].min and g.accessors[s.input].max
             assert n_out % n_in == 0
 
+    def view(bv_index: int, offset: int, dt: str, count: int) -> np.ndarray:
+        bv = g.bufferViews[bv_index]
+        off = (bv.byteOffset or 0) + (offset or 0)
+        assert off % 4 == 0
+        assert off + count * 4 <= (bv.byteOffset or 0) + bv.byteLength
+        return np.frombuffer(blob, dtype=dt, count=count, offset=off)
+
     def acc(i: int) -> np.ndarray:
         a = g.accessors[i]
-        bv = g.bufferViews[a.bufferView]
         ncomp = {"SCALAR": 1, "VEC2": 2, "VEC3": 3}[a.type]
         dt = {5126: "<f4", 5125: "<u4"}[a.componentType]
-        off = (bv.byteOffset or 0) + (a.byteOffset or 0)
-        assert off % 4 == 0
-        assert off + a.count * ncomp * 4 <= (bv.byteOffset or 0) + bv.byteLength
-        return np.frombuffer(blob, dtype=dt, count=a.count * ncomp, offset=off).reshape(
-            a.count, ncomp
-        )
+        if a.bufferView is None:  # zeros unless sparse says otherwise (spec 3.6.2.3)
+            out = np.zeros(a.count * ncomp, dtype=dt)
+        else:
+            out = view(a.bufferView, a.byteOffset, dt, a.count * ncomp).copy()
+        if a.sparse is not None:
+            sp = a.sparse
+            assert sp.indices.componentType == 5125
+            idx = view(sp.indices.bufferView, sp.indices.byteOffset, "<u4", sp.count)
+            vals = view(sp.values.bufferView, sp.values.byteOffset, dt, sp.count * ncomp)
+            assert (np.diff(idx.astype(np.int64)) > 0).all()  # strictly increasing
+            out.reshape(a.count, ncomp)[idx] = vals.reshape(sp.count, ncomp)
+        return out.reshape(a.count, ncomp)
 
     return g, acc
 
@@ -182,14 +194,19 @@ def test_split_seams_is_consistent() -> None:
     np.testing.assert_array_equal(pf, m.faces)
 
 
-@pytest.mark.parametrize("interpolation", ["LINEAR", "STEP"])
-def test_glb_morph_targets_decode_to_the_frames(tmp_path: Path, interpolation: str) -> None:
+@pytest.mark.parametrize(
+    ("interpolation", "sparse"), [("LINEAR", False), ("STEP", False), ("LINEAR", True)]
+)
+def test_glb_morph_targets_decode_to_the_frames(
+    tmp_path: Path, interpolation: str, sparse: bool
+) -> None:
     mesh, mesh_path = textured(tmp_path)
     fr = frames(mesh, 6)
     out = tmp_path / "anim.glb"
     stats = export_glb(
-        out, mesh, fr, fps=12.0, mesh_path=mesh_path, interpolation=interpolation, progress=False
-    )
+        out, mesh, fr, fps=12.0, mesh_path=mesh_path, interpolation=interpolation,
+        sparse_weights=sparse, progress=False,
+    )  # fmt: skip
     assert stats.frames == 6 and stats.bytes == out.stat().st_size
     raw = out.read_bytes()
     magic, version, length = struct.unpack_from("<4sII", raw)
@@ -227,6 +244,7 @@ def test_glb_morph_targets_decode_to_the_frames(tmp_path: Path, interpolation: s
     assert anim.channels[0].target.path == "weights" and anim.channels[0].target.node == 0
     np.testing.assert_allclose(acc(s.input).ravel(), np.arange(6) / 12.0, rtol=1e-7)
     np.testing.assert_array_equal(acc(s.output).reshape(6, 6), np.eye(6))
+    assert (g.accessors[s.output].sparse is not None) == sparse
     # the texture is embedded, with a material using it
     img = g.images[0]
     assert img.mimeType == "image/png"
@@ -388,14 +406,12 @@ def test_usd_time_sampled_points(tmp_path: Path) -> None:
     assert listing(out) == ["anim.usda", "anim.usdc", "skin.png"]
 
 
-def test_usd_absent_or_bad_input(tmp_path: Path) -> None:
+def test_usd_bad_input(tmp_path: Path) -> None:
     from layeranim_rs.io.usd_export import export_usd, usd_available
 
-    mesh = cylinder()
     if not usd_available():
-        with pytest.raises(ImportError, match="pip install usd-core"):
-            export_usd(tmp_path / "a.usda", mesh, frames(mesh, 2))
-        return
+        pytest.skip("usd-core is not installed")
+    mesh = cylinder()
     with pytest.raises(ValueError, match="suffix"):
         export_usd(tmp_path / "a.abc", mesh, frames(mesh, 2))
     with pytest.raises(ValueError, match="frame 1"):
@@ -529,3 +545,32 @@ def test_pc2_round_trip_property(a: np.ndarray, start: float, rate: float) -> No
         assert pc.frames.shape == a.shape
         np.testing.assert_array_equal(pc.frames, a)
         assert (pc.start_frame, pc.sample_rate) == (start, rate)
+
+
+def test_glb_long_animations_get_sparse_weights(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from layeranim_rs.io import gltf_export
+
+    monkeypatch.setattr(gltf_export, "SPARSE_WEIGHTS_FROM", 3)
+    mesh = cylinder()
+    export_glb(tmp_path / "a.glb", mesh, frames(mesh, 3), progress=False)
+    export_glb(tmp_path / "b.glb", mesh, frames(mesh, 4), progress=False)
+    for name, sparse, n in (("a.glb", False, 3), ("b.glb", True, 4)):
+        g, acc = load_glb(tmp_path / name)
+        out = g.animations[0].samplers[0].output
+        assert (g.accessors[out].sparse is not None) == sparse
+        np.testing.assert_array_equal(acc(out).reshape(n, n), np.eye(n))
+
+
+def test_usd_without_usd_core(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import sys
+
+    from layeranim_rs.io.usd_export import export_usd, usd_available
+
+    monkeypatch.setitem(sys.modules, "pxr", None)  # import pxr now raises ImportError
+    assert not usd_available()
+    mesh = cylinder()
+    with pytest.raises(ImportError, match="pip install usd-core"):
+        export_usd(tmp_path / "a.usda", mesh, frames(mesh, 2))
+    assert listing(tmp_path) == []

@@ -51,12 +51,14 @@ from layeranim_rs._core import TriMesh, __version__
 from layeranim_rs.io.atomic import atomic_open
 from layeranim_rs.io.texture import Texture, texture_of
 
-__all__ = ["GlbStats", "export_glb", "split_seams"]
+__all__ = ["GLB_LIMIT", "SPARSE_WEIGHTS_FROM", "GlbStats", "export_glb", "split_seams"]
 
 _FLOAT, _UINT = 5126, 5125
 _ARRAY_BUFFER, _ELEMENT_ARRAY_BUFFER = 34962, 34963
 #: the GLB length field is a uint32
 GLB_LIMIT = 2**32 - 1
+#: above this many frames the morph weights are written as a sparse accessor
+SPARSE_WEIGHTS_FROM = 512
 
 
 @dataclass(frozen=True)
@@ -192,6 +194,7 @@ def export_glb(
     name: str = "layeranim",
     max_bytes: int = 1 << 31,
     max_frames: int = 10_000,
+    sparse_weights: bool | None = None,
     progress: bool | None = None,
 ) -> GlbStats:
     """Write ``mesh`` animated by ``frames`` to a ``.glb`` file.
@@ -202,7 +205,9 @@ def export_glb(
     :class:`~layeranim_rs.io.texture.Texture` or a path); ``mesh_path`` is where the
     mesh was read from, to resolve its relative texture reference. ``progress``:
     None shows a bar when stderr is a terminal. Guards: at most ``max_frames``
-    frames and ``max_bytes`` bytes (ValueError before the limit is passed)."""
+    frames and ``max_bytes`` bytes (ValueError before the limit is passed).
+    ``sparse_weights`` stores the morph weights as a sparse accessor (8 bytes per
+    frame instead of 4·F); None: sparse above :data:`SPARSE_WEIGHTS_FROM` frames."""
     if mode not in {"morph", "nodes"}:
         raise ValueError(f"mode must be 'morph' or 'nodes', got {mode!r}")
     if interpolation not in {"LINEAR", "STEP"}:
@@ -229,7 +234,9 @@ def export_glb(
         )
     if n_frames is not None and mode == "morph":
         k = len(vmap)
-        need = n_frames * k * 12 * (2 if normals else 1) + 4 * n_frames * (n_frames + 1)
+        sparse = n_frames > SPARSE_WEIGHTS_FROM if sparse_weights is None else sparse_weights
+        weights = 12 * n_frames if sparse else 4 * n_frames * (n_frames + 1)
+        need = n_frames * k * 12 * (2 if normals else 1) + weights
         if need > limit:
             raise ValueError(
                 f"{n_frames} frames × {k} vertices need ~{need} bytes, over the limit of "
@@ -241,7 +248,7 @@ def export_glb(
         buf = _Buffer(tmp, limit)
         doc, count = _build(
             buf, mesh, it, n_frames, vmap, uvmap, faces, tex, fps, mode, interpolation,
-            normals, name, max_frames, show,
+            normals, name, max_frames, sparse_weights, show,
         )  # fmt: skip
         doc["buffers"] = [{"byteLength": buf.size}]
         doc["bufferViews"] = buf.views
@@ -278,6 +285,7 @@ def _build(
     normals: bool,
     name: str,
     max_frames: int,
+    sparse_weights: bool | None,
     show: bool,
 ) -> tuple[dict[str, Any], int]:
     n = mesh.n_vertices
@@ -345,12 +353,33 @@ def _build(
             doc["scenes"] = [{"name": name, "nodes": [0]}]
             times = np.arange(count, dtype=np.float32) / np.float32(fps)
             t_acc = buf.accessor(times, "SCALAR", bounds=True)
-            # the identity, written row by row: key k has weight 1 on target k
-            w_view = _identity_view(buf, count)
-            buf.accessors.append(
-                {"bufferView": w_view, "componentType": _FLOAT, "count": count * count,
-                 "type": "SCALAR"}
-            )  # fmt: skip
+            # key k has weight 1 on target k: the count×count identity
+            sparse = count > SPARSE_WEIGHTS_FROM if sparse_weights is None else sparse_weights
+            if sparse:
+                # zeros everywhere (no bufferView) except the diagonal: 8·count bytes
+                diag = np.arange(count, dtype=np.uint32) * np.uint32(count + 1)
+                if count * count > 2**32 - 1:
+                    raise ValueError(f"{count} frames: too many for uint32 sparse indices")
+                buf.accessors.append(
+                    {
+                        "componentType": _FLOAT,
+                        "count": count * count,
+                        "type": "SCALAR",
+                        "sparse": {
+                            "count": count,
+                            "indices": {"bufferView": buf.view(diag.tobytes()),
+                                        "componentType": _UINT},
+                            "values": {"bufferView": buf.view(
+                                np.ones(count, dtype="<f4").tobytes())},
+                        },
+                    }
+                )  # fmt: skip
+            else:
+                w_view = _identity_view(buf, count)
+                buf.accessors.append(
+                    {"bufferView": w_view, "componentType": _FLOAT, "count": count * count,
+                     "type": "SCALAR"}
+                )  # fmt: skip
             w_acc = len(buf.accessors) - 1
             doc["animations"] = [
                 {
