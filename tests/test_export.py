@@ -352,6 +352,12 @@ def test_obj_sequence_interrupted_leaves_nothing(tmp_path: Path) -> None:
     with pytest.raises(KeyboardInterrupt):
         export_obj_sequence(out, mesh, interrupted(), mesh_path=mesh_path, progress=False)
     assert listing(out) == []
+    # a folder the export created is removed again
+    with pytest.raises(KeyboardInterrupt):
+        export_obj_sequence(out / "new", mesh, interrupted(), mesh_path=mesh_path)
+    assert listing(out) == []
+    paths = export_obj_sequence(out / "new", mesh, frames(mesh, 2), mesh_path=mesh_path)
+    assert [p.parent.name for p in paths] == ["new", "new"]
 
 
 def test_pc2_with_rest_obj_reproduces_the_frames(tmp_path: Path) -> None:
@@ -476,24 +482,24 @@ def test_spot_keeps_texture_through_pc2_and_obj(shared_data: Path, tmp_path: Pat
 # ------------------------------------------------------------------ dispatch and CLI
 
 
-def test_export_animation_by_suffix(tmp_path: Path) -> None:
+def test_save_animation_by_suffix(tmp_path: Path) -> None:
     obj_io_available()
-    from layeranim_rs.io.animation import export_animation
+    from layeranim_rs.io.animation import save_animation
 
     mesh, mesh_path = textured(tmp_path)
     fr = frames(mesh, 3)
     out = tmp_path / "out"
     out.mkdir()
-    (glb,) = export_animation(out / "a.glb", mesh, fr, fps=10.0, mesh_path=mesh_path)
+    (glb,) = save_animation(out / "a.glb", mesh, fr, fps=10.0, mesh_path=mesh_path)
     assert load_glb(glb)[0].extras["fps"] == 10.0
-    pc2, obj = export_animation(out / "b.pc2", mesh, fr, fps=10.0, mesh_path=mesh_path)
+    pc2, obj = save_animation(out / "b.pc2", mesh, fr, fps=10.0, mesh_path=mesh_path)
     assert (pc2.name, obj.name) == ("b.pc2", "b.obj")
-    seq = export_animation(f"{out / 'seq'}/", mesh, fr, mesh_path=mesh_path, progress=False)
+    seq = save_animation(f"{out / 'seq'}/", mesh, fr, mesh_path=mesh_path, progress=False)
     assert [p.name for p in seq] == ["frame_0001.obj", "frame_0002.obj", "frame_0003.obj"]
     with pytest.raises(ValueError, match=r"unknown animation format '\.fbx'"):
-        export_animation(out / "a.fbx", mesh, fr)
+        save_animation(out / "a.fbx", mesh, fr)
     with pytest.raises(TypeError):
-        export_animation(out / "c.glb", mesh, fr, colour="red")
+        save_animation(out / "c.glb", mesh, fr, colour="red")
 
 
 def test_cli_convert_pc2_to_glb(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

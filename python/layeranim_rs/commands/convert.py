@@ -7,7 +7,7 @@ import argparse
 from typing import Any
 
 from layeranim_rs.io import load_mesh
-from layeranim_rs.io.animation import animation_formats, export_animation
+from layeranim_rs.io.animation import animation_formats, save_animation
 from layeranim_rs.io.pc2 import read_pc2
 
 
@@ -53,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
         options["fps"] = args.fps
     if out.lower().endswith(".glb"):
         options["mode"] = args.mode
-    files = export_animation(out, mesh, cache.frames, **options)
+    files = save_animation(out, mesh, cache.frames, **options)
     print(f"wrote {cache.n_samples} frames: " + ", ".join(str(f) for f in files[:3])
           + (f" … ({len(files)} files)" if len(files) > 3 else ""))  # fmt: skip
     return 0

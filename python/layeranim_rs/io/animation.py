@@ -1,6 +1,6 @@
 """Animation export by file suffix: one call for every animated format.
 
-``export_animation(path, mesh, frames)`` picks the writer from the suffix:
+``save_animation(path, mesh, frames)`` (like ``save_mesh``) picks the writer from the suffix:
 
 - ``.glb``            glTF binary, morph-target animation (:mod:`.gltf_export`)
 - ``.pc2``            PC2 point cache + rest-pose ``.obj`` beside it (:mod:`.obj_sequence`)
@@ -18,17 +18,17 @@ from typing import Any
 
 from layeranim_rs._core import TriMesh
 
-__all__ = ["animation_formats", "export_animation"]
+__all__ = ["animation_formats", "save_animation"]
 
 _SUFFIXES = {".glb": "glb", ".pc2": "pc2", ".usda": "usd", ".usdc": "usd", ".usd": "usd"}
 
 
 def animation_formats() -> list[str]:
-    """The suffixes ``export_animation`` understands (plus a folder for OBJ sequences)."""
+    """The suffixes ``save_animation`` understands (plus a folder for OBJ sequences)."""
     return sorted(_SUFFIXES)
 
 
-def export_animation(
+def save_animation(
     path: str | os.PathLike[str], mesh: TriMesh, frames: Any, **options: Any
 ) -> list[Path]:
     """Export ``mesh`` animated by ``frames`` (``(F, #V, 3)`` or an iterable of
@@ -58,5 +58,4 @@ def export_animation(
     if kind == "pc2":
         obj, pc2 = export_pc2_with_obj(p, mesh, frames, **options)
         return [pc2, obj]
-    p.mkdir(exist_ok=True)
     return export_obj_sequence(p, mesh, frames, **options)

@@ -15,6 +15,7 @@ files it had already written are removed again.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import sys
 from collections.abc import Iterable, Iterator
@@ -73,13 +74,18 @@ def _place_texture(folder: Path, tex: Texture | None, created: list[Path]) -> No
 
 
 @contextmanager
-def _cleanup_on_failure() -> Iterator[list[Path]]:
+def _cleanup_on_failure(folder: Path | None = None) -> Iterator[list[Path]]:
+    """Yield a list to record created files; on failure remove them (and ``folder``,
+    the output folder when this export created it and it is empty again)."""
     created: list[Path] = []
     try:
         yield created
     except BaseException:
         for p in reversed(created):
             p.unlink(missing_ok=True)
+        if folder is not None:
+            with contextlib.suppress(OSError):
+                folder.rmdir()
         raise
 
 
@@ -104,7 +110,8 @@ def export_obj_sequence(
     mesh_path: str | os.PathLike[str] | None = None,
     progress: bool | None = None,
 ) -> list[Path]:
-    """Write one OBJ per frame into ``folder``; returns the OBJ paths in order.
+    """Write one OBJ per frame into ``folder`` (created when missing); returns the OBJ
+    paths in order.
 
     frames: ``(F, #V, 3)`` or an iterable of ``(#V, 3)`` positions in the mesh's
     vertex order. Files: ``{name}_{start:0{digits}d}.obj`` …, ``{name}.mtl`` and the
@@ -112,15 +119,19 @@ def export_obj_sequence(
     ``mesh_path``). ``progress``: None shows a bar when stderr is a terminal."""
     out = Path(folder)
     _check_name(name)
-    if not out.is_dir():
-        raise FileNotFoundError(f"{out}: folder does not exist")
+    if out.exists() and not out.is_dir():
+        raise NotADirectoryError(f"{out}: exists and is not a folder")
+    if not out.parent.is_dir():
+        raise FileNotFoundError(f"{out}: parent folder {out.parent} does not exist")
     tex = texture_of(mesh, mesh_path, texture)
     template = frame_mesh_template(mesh, f"{name}.mtl", tex)
     it, total = _frames(frames, mesh.n_vertices)
     show = sys.stderr.isatty() if progress is None else progress
     paths: list[Path] = []
+    made_folder = not out.exists()
+    out.mkdir(exist_ok=True)
     with (
-        _cleanup_on_failure() as created,
+        _cleanup_on_failure(out if made_folder else None) as created,
         tqdm(total=total, disable=not show, unit="frame", desc="obj") as bar,
     ):
         _place_texture(out, tex, created)
