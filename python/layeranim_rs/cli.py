@@ -19,6 +19,8 @@ _COMMANDS = [
     "info",
     "build",
     "animate",
+    "skeleton",
+    "motion",
     "bundle",
     "convert",
 ]

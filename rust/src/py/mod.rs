@@ -8,6 +8,7 @@ mod errors;
 mod implicit;
 mod io;
 mod mesh;
+mod skeleton;
 mod spatial;
 
 use pyo3::prelude::*;
@@ -19,6 +20,8 @@ mod _core {
     use super::errors::{FormatError, InvalidInputError, LayeranimError};
     #[pymodule_export]
     use super::mesh::PyTriMesh;
+    #[pymodule_export]
+    use super::skeleton::{PyPose, PySkeleton};
     #[pymodule_export]
     use super::spatial::PyAabbTree;
 
@@ -32,6 +35,12 @@ mod _core {
         m.add_function(wrap_pyfunction!(super::implicit::polygonise, m)?)?;
         m.add_function(wrap_pyfunction!(super::io::obj_load, m)?)?;
         m.add_function(wrap_pyfunction!(super::io::obj_dumps, m)?)?;
+        m.add_function(wrap_pyfunction!(super::skeleton::euler_to_quat, m)?)?;
+        m.add_function(wrap_pyfunction!(super::skeleton::quat_to_euler, m)?)?;
+        m.add_function(wrap_pyfunction!(super::skeleton::two_bone_ik, m)?)?;
+        m.add_function(wrap_pyfunction!(super::skeleton::sample_rotation_track, m)?)?;
+        m.add_function(wrap_pyfunction!(super::skeleton::sample_vector_track, m)?)?;
+        m.add_function(wrap_pyfunction!(super::skeleton::retarget_clip, m)?)?;
         Ok(())
     }
 }
