@@ -21,6 +21,8 @@ _COMMANDS = [
     "animate",
     "skeleton",
     "motion",
+    "bundle",
+    "convert",
 ]
 
 
