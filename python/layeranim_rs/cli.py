@@ -24,6 +24,8 @@ _COMMANDS = [
     "animate",
     "skeleton",
     "motion",
+    "bundle",
+    "convert",
 ]
 
 
