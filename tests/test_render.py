@@ -302,3 +302,38 @@ def test_cli_skeleton_on_top_or_depth_tested(tmp_path):
             centre = np.asarray(im.convert("RGB"))[30, 30].tolist()
         # the line colour (30, 30, 30) over the sphere, or the sphere's base colour
         assert centre == ([196, 200, 210] if hidden else [30, 30, 30])
+
+
+def test_render_and_pages_open_a_bundle(shared_data, tmp_path):
+    from PIL import Image
+
+    from layeranim_rs.cli import build_parser
+    from layeranim_rs.commands.fit import build_session
+    from layeranim_rs.io.texture import Texture
+    from layeranim_rs.pipeline.bundle import Bundle, save_bundle
+
+    spot = la.load_mesh(need(shared_data / "spot" / "spot_triangulated.obj"))
+    control = la.load_mesh(shared_data / "spot" / "spot_control_mesh.obj")
+    skeleton = {
+        "joints": [
+            {"name": "hips", "parent": None, "offset": [0, 0.1, 0.5]},
+            {"name": "head", "parent": "hips", "offset": [0, 0.3, -1.0]},
+        ]
+    }
+    tex = Texture.from_file(shared_data / "spot" / "spot_texture.png")
+    save_bundle(
+        Bundle(highres=spot, texture=tex, control=control, skeleton=skeleton), tmp_path / "s.lam"
+    )
+    out = tmp_path / "b.png"
+    argv = ["render", str(tmp_path / "s.lam"), "--view", "side", "--size", "160x120"]
+    assert main([*argv, "--supersample", "1", "-o", str(out)]) == 0
+    with Image.open(out) as im:
+        px = np.asarray(im.convert("RGB")).reshape(-1, 3)
+    assert (px.max(1) < 80).sum() > 50, "the bundle's texture"
+    assert ((px == [30, 30, 30]).all(1)).sum() > 20, "the bundle's skeleton"
+    args = build_parser().parse_args(["fit", str(tmp_path / "s.lam")])
+    s = build_session(args)
+    assert set(s.layers) == {"high-res", "control"}
+    assert s.skeleton["names"] == ["hips", "head"] and s.like is not None
+    np.testing.assert_allclose(s.skeleton["positions"][1], [0, 0.4, -0.5], atol=1e-12)
+    assert s.save_to == tmp_path / "s.skeleton.json"

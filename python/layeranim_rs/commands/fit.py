@@ -22,7 +22,9 @@ def register(sub: Any) -> None:
             "template (--template) is the starting point. Ctrl-C stops the server."
         ),
     )
-    p.add_argument("mesh", metavar="MESH", help="high-res mesh file")
+    p.add_argument(
+        "mesh", metavar="MESH|BUNDLE", help="high-res mesh file, or a layered model (.lam)"
+    )
     p.add_argument("--control", metavar="C", help="control model mesh file")
     p.add_argument(
         "--skeleton",
@@ -69,16 +71,22 @@ def automatic_skeleton(mesh: Any, kind: str, up: str = "y") -> dict[str, Any]:
 def build_session(args: argparse.Namespace) -> Any:
     """The server session for these arguments (meshes, starting skeleton, output)."""
     from layeranim_rs.render import parse_size
-    from layeranim_rs.web.adapter import read_skeleton
+    from layeranim_rs.web.adapter import read_skeleton, skeleton_to_simple
     from layeranim_rs.web.server import Session
+    from layeranim_rs.web.sources import open_source
 
-    mesh = load_mesh(args.mesh)
+    src = open_source(args.mesh)
+    mesh = src.highres
     layers = {"high-res": mesh}
+    if src.control is not None:
+        layers["control"] = src.control
     if args.control:
         layers["control"] = load_mesh(args.control)
     like = None
     if args.skeleton:
         skeleton, like = read_skeleton(args.skeleton)
+    elif src.skeleton is not None:
+        skeleton, like = skeleton_to_simple(src.skeleton), src.skeleton
     else:
         skeleton = automatic_skeleton(mesh, args.template, args.up)
     default = Path(args.mesh).with_suffix(".skeleton.json")

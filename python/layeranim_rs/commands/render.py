@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from layeranim_rs.io import load_mesh, mesh_formats
+from layeranim_rs.io import mesh_formats
 from layeranim_rs.render import (
     BACKGROUND,
     component_colors,
@@ -34,10 +34,11 @@ def register(sub: Any) -> None:
             "front, back, side (= right), left, top, bottom, or AZIMUTH,ELEVATION in "
             "degrees; several comma-separated names (e.g. front,side,top) make a contact "
             "sheet. The mesh's own texture is used when it has UVs and the image exists. "
+            "A bundle (.lam) shows its high-res mesh, texture and skeleton. "
             f"Mesh formats: {', '.join(mesh_formats())}."
         ),
     )
-    p.add_argument("mesh", metavar="MESH", help="mesh file")
+    p.add_argument("mesh", metavar="MESH|BUNDLE", help="mesh file or layered model (.lam)")
     p.add_argument("-o", "--output", required=True, metavar="OUT.png", help="PNG to write")
     p.add_argument(
         "--view",
@@ -55,6 +56,7 @@ def register(sub: Any) -> None:
     p.add_argument(
         "--skeleton", metavar="S", help="skeleton to draw (.json, .bvh, .gltf/.glb, .mhskel)"
     )
+    p.add_argument("--no-skeleton", action="store_true", help="do not draw a bundle's skeleton")
     p.add_argument(
         "--skeleton-depth-test",
         action="store_true",
@@ -140,21 +142,19 @@ def _colors(mesh: Any, spec: list[str] | None) -> np.ndarray | None:
     )
 
 
-def _texture(args: argparse.Namespace, mesh: Any) -> Path | None:
+def _texture(args: argparse.Namespace, own: Any) -> Any:
     if args.texture:
         return None if args.texture.lower() == "none" else Path(args.texture)
-    if mesh.texture and mesh.uvs is not None:
-        p = Path(args.mesh).parent / mesh.texture
-        if p.is_file():
-            return p
-    return None
+    return own
 
 
 def run(args: argparse.Namespace) -> int:
     from layeranim_rs.commands.view import _scale
-    from layeranim_rs.web.adapter import read_motion, read_skeleton
+    from layeranim_rs.web.adapter import read_motion, read_skeleton, skeleton_to_simple
+    from layeranim_rs.web.sources import open_source
 
-    mesh = load_mesh(args.mesh)
+    src = open_source(args.mesh)
+    mesh = src.highres
     size = parse_size(args.size)
     views = parse_views(args.view)
     colors = _colors(mesh, args.color_by)
@@ -169,10 +169,12 @@ def run(args: argparse.Namespace) -> int:
     if colors is not None:
         opts["colors"] = colors
     else:
-        tex = _texture(args, mesh)
+        tex = _texture(args, src.texture)
         if tex is not None:
             opts["texture"] = tex
     skeleton = read_skeleton(args.skeleton)[0] if args.skeleton else None
+    if skeleton is None and src.skeleton is not None and not args.no_skeleton:
+        skeleton = skeleton_to_simple(src.skeleton)
     if args.frames and not args.motion:
         raise ValueError("--frames needs --motion")
     if args.motion:

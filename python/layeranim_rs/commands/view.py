@@ -20,7 +20,9 @@ def register(sub: Any) -> None:
             "control model and the high-res model. Ctrl-C stops the server."
         ),
     )
-    p.add_argument("mesh", metavar="MESH", help="high-res mesh file")
+    p.add_argument(
+        "mesh", metavar="MESH|BUNDLE", help="high-res mesh file, or a layered model (.lam)"
+    )
     p.add_argument(
         "--motion",
         required=True,
@@ -40,8 +42,12 @@ def run(args: argparse.Namespace) -> int:
     from layeranim_rs.render import parse_size
     from layeranim_rs.web.adapter import read_motion
     from layeranim_rs.web.server import Session, serve
+    from layeranim_rs.web.sources import open_source
 
-    layers = {"high-res": load_mesh(args.mesh)}
+    src = open_source(args.mesh)
+    layers = {"high-res": src.highres}
+    if src.control is not None:
+        layers["control"] = src.control
     if args.control:
         layers["control"] = load_mesh(args.control)
     session = Session(
