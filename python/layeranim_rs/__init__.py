@@ -11,18 +11,23 @@ from layeranim_rs._core import (
     FormatError,
     InvalidInputError,
     LayeranimError,
+    SurfaceBinding,
     TriMesh,
     __version__,
 )
 from layeranim_rs.io import load_mesh, save_mesh
+from layeranim_rs.mapping import load_binding, save_binding
 
 __all__ = [
     "AabbTree",
     "FormatError",
     "InvalidInputError",
     "LayeranimError",
+    "SurfaceBinding",
     "TriMesh",
     "__version__",
+    "load_binding",
     "load_mesh",
+    "save_binding",
     "save_mesh",
 ]

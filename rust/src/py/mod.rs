@@ -5,6 +5,7 @@
 mod arrays;
 mod detach;
 mod errors;
+mod mapping;
 mod mesh;
 mod spatial;
 
@@ -15,6 +16,8 @@ use pyo3::prelude::*;
 mod _core {
     #[pymodule_export]
     use super::errors::{FormatError, InvalidInputError, LayeranimError};
+    #[pymodule_export]
+    use super::mapping::PySurfaceBinding;
     #[pymodule_export]
     use super::mesh::PyTriMesh;
     #[pymodule_export]

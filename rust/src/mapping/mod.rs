@@ -1,0 +1,8 @@
+//! Mappings between the layers: the point-to-surface mapping of a high-res mesh onto
+//! its control mesh through the normal volumes (SPEC §2.2) and its fig. 9 diagnostic.
+
+pub mod diagnostic;
+pub mod point_to_surface;
+
+pub use diagnostic::{face_colours, triangle_colour};
+pub use point_to_surface::{map_points, ControlSurface, MapOptions, MappingReport, SurfacePoint};
