@@ -15,11 +15,13 @@
 
 pub mod deform;
 pub mod error;
+pub mod fusion;
 pub mod geometry;
 pub mod io;
 pub mod mapping;
 pub mod math;
 pub mod mesh;
+pub mod simplify;
 pub mod spatial;
 
 #[cfg(feature = "python")]

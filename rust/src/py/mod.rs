@@ -5,6 +5,8 @@
 mod arrays;
 mod detach;
 mod errors;
+mod implicit;
+mod io;
 mod mapping;
 mod mesh;
 mod spatial;
@@ -29,6 +31,10 @@ mod _core {
     fn init(m: &Bound<'_, PyModule>) -> PyResult<()> {
         m.add("__version__", env!("CARGO_PKG_VERSION"))?;
         m.add_function(wrap_pyfunction!(super::mesh::triangulate_range_grid, m)?)?;
+        m.add_function(wrap_pyfunction!(super::implicit::sample_capsules, m)?)?;
+        m.add_function(wrap_pyfunction!(super::implicit::polygonise, m)?)?;
+        m.add_function(wrap_pyfunction!(super::io::obj_load, m)?)?;
+        m.add_function(wrap_pyfunction!(super::io::obj_dumps, m)?)?;
         Ok(())
     }
 }
