@@ -73,8 +73,8 @@ impl SurfaceBinding {
     /// Bind `highres` (`#V × 3` positions) to `control` (SPEC §2.2).
     pub fn bind(highres: &[[f32; 3]], control: &TriMesh, opts: &MapOptions) -> Result<Self> {
         let surface = ControlSurface::new(control)?;
-        let (points, report) = map_points(&surface, highres, opts)?;
-        let binds = points
+        let (points, mut report) = map_points(&surface, highres, opts)?;
+        let binds: Vec<Bind> = points
             .par_iter()
             .with_min_len(CHUNK)
             .map(|s| Bind {
@@ -90,6 +90,8 @@ impl SurfaceBinding {
             .filter(|(_, s)| s.fallback)
             .map(|(i, _)| i as u32)
             .collect();
+        // report what is stored (f32), so a saved and reloaded binding reports the same
+        report.max_abs_d = binds.iter().map(|b| b.d.abs() as f64).fold(0.0, f64::max);
         Ok(SurfaceBinding {
             control_faces: control.faces().to_vec(),
             vertex_faces: VertexFaces::new(control.n_vertices(), control.faces()),
