@@ -401,3 +401,15 @@ def test_layeranim_map_writes_the_coloured_ply(sphere_case, tmp_path: Path, caps
     assert col.dtype == np.uint8 and col.shape == (3 * high.n_faces, 3)
     assert SurfaceBinding.load(tmp_path / "b.npz", la.load_mesh(tmp_path / "control.obj"))
     assert cli_main(["map", str(tmp_path / "absent.obj"), str(tmp_path / "control.obj")]) == 1
+
+
+def test_deform_into_from_several_python_threads(sphere_case) -> None:
+    from concurrent.futures import ThreadPoolExecutor
+
+    control, high, b = sphere_case
+    frames = [np.ascontiguousarray(control.vertices * np.float32(1 + k / 10)) for k in range(8)]
+    outs = [np.empty((high.n_vertices, 3), np.float32) for _ in frames]
+    with ThreadPoolExecutor(4) as pool:
+        list(pool.map(lambda k: [b.deform_into(frames[k], outs[k]) for _ in range(20)], range(8)))
+    for f, o in zip(frames, outs, strict=True):
+        np.testing.assert_array_equal(o, b.deform(f))

@@ -14,13 +14,17 @@
 //! point `S` with `d` from the 1-D least squares along the interpolated normal `N`
 //! there, `d = (P − S)·N / N·N`; every fallback is counted and reported.
 //!
+//! A root is accepted only when its coordinates give `P` back (to 1e-9 of the
+//! control's size): where converging normals make the offset triangle degenerate
+//! (their focal point) the cubic vanishes without `P` lying in `T(d)`.
+//!
 //! Every point is mapped independently, so the result is the same for any number of
 //! threads; ties in `|d|` go to the lower triangle index.
 
 use rayon::prelude::*;
 
 use crate::error::{Error, Result};
-use crate::geometry::normal_volume::NvTriangle;
+use crate::geometry::normal_volume::{NvCoord, NvTriangle};
 use crate::math::{dv, DVec3};
 use crate::mesh::{vertex_normals, Topology, TriMesh};
 use crate::spatial::AabbTree;
@@ -193,6 +197,12 @@ impl ControlSurface {
                 return bound;
             }
             if let Some(c) = tris[f as usize].map(p, bound, eps) {
+                // a root where the offset triangle degenerates (the focal point of
+                // converging normals) can pass the barycentric test without P lying in
+                // T(d): accept only roots that give P back
+                if !self.gives_back(f, c, p) {
+                    return bound;
+                }
                 let better = match best {
                     None => true,
                     Some(b) => c.d.abs() < b.3.abs() || (c.d.abs() == b.3.abs() && f < b.0),
@@ -204,6 +214,13 @@ impl ControlSurface {
             best.map_or(window, |b| b.3.abs())
         });
         best
+    }
+
+    /// Does `c` in triangle `f` give `p` back (to 1e-9 of the control's size)?
+    #[inline]
+    fn gives_back(&self, f: u32, c: NvCoord, p: DVec3) -> bool {
+        let tol = 1e-9 * (self.diagonal + (p - self.centre).length());
+        (self.tris[f as usize].point(c) - p).length_squared() <= tol * tol
     }
 
     /// Map one point (SPEC §2.2), with the growing window and the counted fallback.
@@ -234,7 +251,10 @@ impl ControlSurface {
         };
         if let Some(f) = hint.filter(|&f| (f as usize) < self.tris.len()) {
             if self.slabs[f as usize].may_hold(p, w, opts.eps) {
-                if let Some(c) = self.tris[f as usize].map(p, w, opts.eps) {
+                if let Some(c) = self.tris[f as usize].map(p, w, opts.eps).filter(|c| {
+                    (self.tris[f as usize].point(*c) - p).length()
+                        <= 1e-9 * (self.diagonal + (p - self.centre).length())
+                }) {
                     let start = Some((f, c.alpha, c.beta, c.d));
                     if let Some(sp) = found(self.search(p, w, opts.eps, start)) {
                         return (sp, false);
@@ -280,7 +300,7 @@ impl ControlSurface {
 
     /// The point with coordinates `s` on this (rest) control mesh, f64.
     pub fn point(&self, s: &SurfacePoint) -> DVec3 {
-        self.tris[s.face as usize].point(crate::geometry::normal_volume::NvCoord {
+        self.tris[s.face as usize].point(NvCoord {
             alpha: s.alpha,
             beta: s.beta,
             d: s.d,
@@ -335,12 +355,14 @@ impl Slab {
             return false; // a zero-area triangle never gives a valid root
         };
         let scale = p.abs().max_element() * 1e-12;
-        if (n.dot(p) - o).abs() > bound * (1.0 + 1e-6) + scale {
+        // barycentrics down to −eps weigh the corner normals by up to 1 + 4 eps
+        let b = bound * (1.0 + 4.0 * eps);
+        if (n.dot(p) - o).abs() > b * (1.0 + 1e-6) + scale {
             return false;
         }
         self.edges
             .iter()
-            .all(|&(m, o, s, h)| m.dot(p) - o >= -(bound * s + (eps + 1e-9) * h + scale))
+            .all(|&(m, o, s, h)| m.dot(p) - o >= -(b * s + (eps + 1e-9) * h + scale))
     }
 }
 
@@ -608,6 +630,34 @@ pub(crate) mod tests {
                 .map(|x| x.d.abs())
                 .fold(f64::INFINITY, f64::min);
             assert!(got.d.abs() <= brute + 1e-12, "{got:?} vs {brute}");
+        }
+    }
+
+    #[test]
+    fn slab_prefilter_never_rejects_a_valid_root_even_with_a_large_eps() {
+        let c = ControlSurface::new(&icosphere(1.0, 1)).unwrap();
+        let mut r = rng(7);
+        for eps in [1e-9, 0.05] {
+            for _ in 0..3000 {
+                let p = DVec3::new(r() - 0.5, r() - 0.5, r() - 0.5) * 3.0;
+                let got = c.map_in_window(p, 2.0, eps).map(|b| b.3.abs());
+                // brute force over the roots that give p back (the focal-point roots
+                // of a degenerate offset triangle do not)
+                let brute = c
+                    .tris
+                    .iter()
+                    .filter_map(|t| {
+                        t.map(p, 2.0, eps)
+                            .filter(|x| (t.point(*x) - p).length() < 1e-9)
+                    })
+                    .map(|x| x.d.abs())
+                    .reduce(f64::min);
+                match (got, brute) {
+                    (Some(g), Some(b)) => assert!(g <= b + 1e-12, "{p:?}: {g} vs {b}"),
+                    (None, None) => {}
+                    other => panic!("{p:?} eps {eps}: {other:?}"),
+                }
+            }
         }
     }
 

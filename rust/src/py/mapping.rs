@@ -248,13 +248,15 @@ impl PySurfaceBinding {
         let rows: &mut [[f32; 3]] = unsafe {
             std::slice::from_raw_parts_mut(flat.as_mut_ptr() as *mut [f32; 3], flat.len() / 3)
         };
-        let mut scratch = self
-            .scratch
-            .lock()
-            .unwrap_or_else(|poisoned| poisoned.into_inner());
-        let inner = &self.inner;
-        let s = &mut *scratch;
-        run(py, move || inner.deform_into(&cv, s, rows))
+        let (inner, scratch) = (&self.inner, &self.scratch);
+        // lock with the GIL released: a second Python thread waiting for the lock
+        // must not hold the GIL this call needs to return
+        run(py, move || {
+            let mut s = scratch
+                .lock()
+                .unwrap_or_else(|poisoned| poisoned.into_inner());
+            inner.deform_into(&cv, &mut s, rows)
+        })
     }
 
     /// face_colours(highres) -> (m,3) uint8: the fig. 9 diagnostic, one colour per
