@@ -115,13 +115,18 @@ fn main() {
         .collect();
     let mut out = vec![[0.0f32; 3]; n];
     let mut scratch = DeformScratch::default();
-    let t = best(20, || {
+    let c0 = cpu_seconds();
+    let t = best(100, || {
         b.deform_into(&moved, &mut scratch, &mut out).unwrap()
     });
+    let cpu = (cpu_seconds() - c0) / 100.0;
     let deform_rate = n as f64 / t;
     println!(
-        "| deform_into (eq. 11, incl. control normals) | {:.2} ms | {:.0} M vertices/s |",
+        "| deform_into (eq. 11, incl. control normals) | {:.2} ms (CPU {:.2} ms: {:.0} M vertices/s on {} idle cores) | {:.0} M vertices/s |",
         t * 1e3,
+        cpu * 1e3,
+        n as f64 / (cpu / threads as f64) / 1e6,
+        threads,
         deform_rate / 1e6
     );
 

@@ -251,10 +251,10 @@ impl ControlSurface {
         };
         if let Some(f) = hint.filter(|&f| (f as usize) < self.tris.len()) {
             if self.slabs[f as usize].may_hold(p, w, opts.eps) {
-                if let Some(c) = self.tris[f as usize].map(p, w, opts.eps).filter(|c| {
-                    (self.tris[f as usize].point(*c) - p).length()
-                        <= 1e-9 * (self.diagonal + (p - self.centre).length())
-                }) {
+                if let Some(c) = self.tris[f as usize]
+                    .map(p, w, opts.eps)
+                    .filter(|c| self.gives_back(f, *c, p))
+                {
                     let start = Some((f, c.alpha, c.beta, c.d));
                     if let Some(sp) = found(self.search(p, w, opts.eps, start)) {
                         return (sp, false);
