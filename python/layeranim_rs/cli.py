@@ -15,7 +15,12 @@ from layeranim_rs import LayeranimError, __version__
 
 # Sub-command modules, in the order `layeranim --help` lists them.
 _COMMANDS = [
+    "demo",
     "info",
+    "build",
+    "animate",
+    "skeleton",
+    "motion",
     "map",
 ]
 

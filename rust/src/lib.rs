@@ -22,6 +22,7 @@ pub mod mapping;
 pub mod math;
 pub mod mesh;
 pub mod simplify;
+pub mod skeleton;
 pub mod spatial;
 
 #[cfg(feature = "python")]

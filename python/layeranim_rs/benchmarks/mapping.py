@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
@@ -97,9 +98,11 @@ def copy_bandwidth(nbytes: int, threads: int = 2) -> float:
 
 
 def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    """Print the table; ``argv`` (default: none, as ``python -m layeranim_rs.bench``
+    calls it) may hold ``--vertices N``."""
+    ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     ap.add_argument("--vertices", type=int, default=1_000_000, help="high-res vertices (≈)")
-    args = ap.parse_args(argv)
+    args = ap.parse_args([] if argv is None else argv)
     side = max(round(args.vertices**0.5), 8)
     control = torus(32, 32)
     high = torus(side, side, bumps=0.04)
@@ -160,4 +163,4 @@ def main(argv: list[str] | None = None) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    main(sys.argv[1:])
