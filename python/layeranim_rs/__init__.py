@@ -13,6 +13,7 @@ from layeranim_rs._core import (
     LayeranimError,
     Pose,
     Skeleton,
+    SurfaceBinding,
     TriMesh,
     __version__,
     euler_to_quat,
@@ -20,6 +21,7 @@ from layeranim_rs._core import (
     two_bone_ik,
 )
 from layeranim_rs.io import load_mesh, load_skeleton, save_mesh, save_skeleton
+from layeranim_rs.mapping import load_binding, save_binding
 from layeranim_rs.motion import Motion, load_motion, save_motion
 from layeranim_rs.retarget import retarget
 
@@ -31,14 +33,17 @@ __all__ = [
     "Motion",
     "Pose",
     "Skeleton",
+    "SurfaceBinding",
     "TriMesh",
     "__version__",
     "euler_to_quat",
+    "load_binding",
     "load_mesh",
     "load_motion",
     "load_skeleton",
     "quat_to_euler",
     "retarget",
+    "save_binding",
     "save_mesh",
     "save_motion",
     "save_skeleton",

@@ -26,6 +26,7 @@ _COMMANDS = [
     "motion",
     "bundle",
     "convert",
+    "map",
 ]
 
 

@@ -7,6 +7,7 @@ mod detach;
 mod errors;
 mod implicit;
 mod io;
+mod mapping;
 mod mesh;
 mod render;
 mod skeleton;
@@ -19,6 +20,8 @@ use pyo3::prelude::*;
 mod _core {
     #[pymodule_export]
     use super::errors::{FormatError, InvalidInputError, LayeranimError};
+    #[pymodule_export]
+    use super::mapping::PySurfaceBinding;
     #[pymodule_export]
     use super::mesh::PyTriMesh;
     #[pymodule_export]
