@@ -16,7 +16,9 @@
 //! (equal normals: a flat triangle gives `d` = signed distance to its plane).
 //! Roots where the offset triangle has folded over (`(n0 + d n1 + d² n2)·n0 ≤ 0`) are
 //! discarded; a root is valid when the barycentrics of `P` in `T(d)` are all `≥ −ε`;
-//! the mapping is the valid root of smallest `|d|`.
+//! the mapping is the valid root of smallest `|d|`. A root is also checked to give `P`
+//! back (to 1e-9 of the triangle's size): where converging normals collapse the
+//! offset triangle, `g` vanishes without `P` lying in `T(d)`.
 
 use crate::math::DVec3;
 
@@ -142,7 +144,13 @@ impl NvTriangle {
             if let Some((alpha, beta)) = self.barycentric_at(p, d) {
                 let gamma = 1.0 - alpha - beta;
                 if alpha >= -eps && beta >= -eps && gamma >= -eps {
-                    best = Some(NvCoord { alpha, beta, d });
+                    let c = NvCoord { alpha, beta, d };
+                    // where converging normals collapse T(d) (their focal point) g(d)
+                    // vanishes without P lying in T(d): accept only roots that give P back
+                    let scale = self.e1.length() + self.e2.length() + (p - self.va).length();
+                    if (self.point(c) - p).length() <= 1e-9 * scale {
+                        best = Some(c);
+                    }
                 }
             }
         }
@@ -313,6 +321,18 @@ mod tests {
         assert!((c.d + 0.4).abs() < 1e-15);
         assert!(t.map(DVec3::new(0.2, 0.3, 2.0), 1.0, 1e-9).is_none());
         assert!(t.map(DVec3::new(2.0, 0.3, 0.1), 1.0, 1e-9).is_none());
+    }
+
+    #[test]
+    fn collapsed_offset_triangle_is_not_a_mapping() {
+        // normals converging on the point (0.25, 0.25, 1): T(1) collapses to it
+        let (va, vb, vc) = (DVec3::ZERO, DVec3::X, DVec3::Y);
+        let focus = DVec3::new(0.25, 0.25, 1.0);
+        let t = NvTriangle::new(va, vb, vc, focus - va, focus - vb, focus - vc);
+        let p = DVec3::new(0.9, -0.3, 1.0); // in the collapsed plane, far outside
+        if let Some(c) = t.map(p, 2.0, 1e-9) {
+            assert!((t.point(c) - p).length() < 1e-9);
+        }
     }
 
     #[test]
