@@ -39,7 +39,12 @@ def test_arrays_round_trip_and_int64_faces_accepted():
         (TETRA_V, TETRA_F[:, :2].copy(), ValueError, "(n, 3)"),
         (TETRA_V, np.array([[0, 1, 9]]), la.InvalidInputError, "faces[0]"),
         (TETRA_V, np.array([[0, 1, -1]]), ValueError, "faces[0]"),
-        (np.array([[0, 0, np.nan]] * 3, np.float32), TETRA_F[:1], la.InvalidInputError, "vertices[0]"),
+        (
+            np.array([[0, 0, np.nan]] * 3, np.float32),
+            TETRA_F[:1],
+            la.InvalidInputError,
+            "vertices[0]",
+        ),
         (np.asfortranarray(np.tile(TETRA_V, (1, 1))), TETRA_F, ValueError, "contiguous"),
     ],
 )

@@ -27,9 +27,7 @@ def _module(path: Path) -> ModuleType:
     name = _MESH_FORMATS.get(suffix)
     if name is None:
         known = ", ".join(mesh_formats())
-        raise ValueError(
-            f"{path}: unknown mesh format {suffix or '(no suffix)'!r}; known: {known}"
-        )
+        raise ValueError(f"{path}: unknown mesh format {suffix or '(no suffix)'!r}; known: {known}")
     return importlib.import_module(name)
 
 
