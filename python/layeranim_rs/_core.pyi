@@ -85,3 +85,37 @@ class AabbTree:
     def ray_cast(
         self, origins: npt.NDArray[Any], directions: npt.NDArray[Any], t_max: float = ...
     ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float64], npt.NDArray[np.float64]]: ...
+
+def simulate_scan(
+    mesh: TriMesh,
+    sweeps: int = 24,
+    stripes_per_sweep: int = 120,
+    points_per_stripe: int = 256,
+    standoff: float | None = None,
+    fov_deg: float | None = None,
+    baseline: float | None = None,
+    range_noise: float = 0.0,
+    position_noise: float = 0.0,
+    orientation_noise: float = 0.0,
+    max_incidence_deg: float = 80.0,
+    dropout: float = 0.0,
+    wobble: float = 0.05,
+    stripe_rate_hz: float = 100.0,
+    seed: int = 0,
+) -> dict[str, Any]: ...
+def stitch_stripes(
+    positions: npt.NDArray[Any],
+    quaternions: npt.NDArray[Any],
+    offsets: npt.NDArray[Any],
+    points: npt.NDArray[Any],
+    valid: npt.NDArray[Any],
+    max_edge_factor: float = 3.0,
+    resolution: float | None = None,
+) -> tuple[TriMesh, npt.NDArray[np.uint32], float, float]: ...
+def stripes_to_world(
+    positions: npt.NDArray[Any],
+    quaternions: npt.NDArray[Any],
+    offsets: npt.NDArray[Any],
+    points: npt.NDArray[Any],
+) -> npt.NDArray[np.float32]: ...
+def fit_sphere(points: npt.NDArray[Any], radius: float | None = None) -> dict[str, Any]: ...

@@ -18,6 +18,7 @@ pub mod geometry;
 pub mod io;
 pub mod math;
 pub mod mesh;
+pub mod sensor;
 pub mod spatial;
 
 #[cfg(feature = "python")]

@@ -6,6 +6,7 @@ mod arrays;
 mod detach;
 mod errors;
 mod mesh;
+mod sensor;
 mod spatial;
 
 use pyo3::prelude::*;
@@ -26,6 +27,10 @@ mod _core {
     fn init(m: &Bound<'_, PyModule>) -> PyResult<()> {
         m.add("__version__", env!("CARGO_PKG_VERSION"))?;
         m.add_function(wrap_pyfunction!(super::mesh::triangulate_range_grid, m)?)?;
+        m.add_function(wrap_pyfunction!(super::sensor::simulate_scan, m)?)?;
+        m.add_function(wrap_pyfunction!(super::sensor::stitch_stripes, m)?)?;
+        m.add_function(wrap_pyfunction!(super::sensor::stripes_to_world, m)?)?;
+        m.add_function(wrap_pyfunction!(super::sensor::fit_sphere, m)?)?;
         Ok(())
     }
 }
