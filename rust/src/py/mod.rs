@@ -5,6 +5,8 @@
 mod arrays;
 mod detach;
 mod errors;
+mod implicit;
+mod io;
 mod mesh;
 mod sensor;
 mod spatial;
@@ -31,6 +33,9 @@ mod _core {
         m.add_function(wrap_pyfunction!(super::sensor::stitch_stripes, m)?)?;
         m.add_function(wrap_pyfunction!(super::sensor::stripes_to_world, m)?)?;
         m.add_function(wrap_pyfunction!(super::sensor::fit_sphere, m)?)?;
+        m.add_function(wrap_pyfunction!(super::implicit::sample_capsules, m)?)?;
+        m.add_function(wrap_pyfunction!(super::io::obj_load, m)?)?;
+        m.add_function(wrap_pyfunction!(super::io::obj_dumps, m)?)?;
         Ok(())
     }
 }
