@@ -214,6 +214,7 @@ class Link:
         self.port: serial.SerialBase | None = None
         self._last_attempt = 0.0
         self._bytes = 0
+        self.last_data: float | None = None  # time.monotonic() of the last byte
 
     def _event(self, kind: str, detail: str = "") -> None:
         ev = LinkEvent(kind, time.time(), detail, self._bytes)
@@ -285,6 +286,7 @@ class Link:
             time.sleep(self.poll_interval)
             return []
         self._bytes += len(data)
+        self.last_data = time.monotonic()
         if self.recording is not None:
             self.recording.write_raw(data)
         frames = self.decoder.feed(data)
