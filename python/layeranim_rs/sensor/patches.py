@@ -4,7 +4,9 @@ per-vertex ``confidence`` attribute (SPEC §4; the stitching is
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -69,14 +71,18 @@ def sweep_patches(
     min_faces: int = 1,
 ) -> list[Patch]:
     """One patch per sweep (sweeps with fewer than ``min_faces`` triangles dropped)."""
-    out = []
-    for k, fr in sweeps(frames).items():
+
+    def one(item: tuple[int, list[Frame]]) -> Patch | None:
+        k, fr = item
         pos, quat, off, pts, valid = stripe_arrays(fr)
         if valid.sum() < 3:
-            continue
+            return None
         mesh, _src, res, max_edge = stitch_stripes(
             pos, quat, off, pts, valid, max_edge_factor, resolution
         )
-        if mesh.n_faces >= min_faces:
-            out.append(Patch(k, mesh, res, max_edge))
-    return out
+        return Patch(k, mesh, res, max_edge) if mesh.n_faces >= min_faces else None
+
+    # the core releases the GIL: sweeps are stitched in parallel, results kept in order
+    with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
+        done = list(pool.map(one, sweeps(frames).items()))
+    return [p for p in done if p is not None]

@@ -132,7 +132,7 @@ pub fn fit_sphere(points: &[[f32; 3]], radius: Option<f64>) -> Result<SphereFit>
         let Some(s) = step else { break };
         c += DVec3::new(s[0], s[1], s[2]);
         r += s[3];
-        if DVec3::new(s[0], s[1], s[2]).length() + s[3].abs() < 1e-14 * (1.0 + r) {
+        if DVec3::new(s[0], s[1], s[2]).length() + s[3].abs() < 1e-10 * r.max(1e-300) {
             break;
         }
     }

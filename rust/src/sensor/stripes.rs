@@ -206,13 +206,15 @@ pub fn stitch(st: &Stripes<'_>, params: StitchParams) -> Result<StripePatch> {
                 .iter()
                 .flat_map(|l| l.windows(2).map(|p| (w(p[0]) - w(p[1])).length()))
                 .collect();
+            // a sample of ≤ 64 stripe pairs × ≤ 16 points (brute-force nearest)
             let mut across = Vec::new();
-            for pair in lines.windows(2) {
+            let pair_step = (lines.len() / 64).max(1);
+            for pair in lines.windows(2).step_by(pair_step) {
                 let (a, b) = (&pair[0], &pair[1]);
                 if b.is_empty() {
                     continue;
                 }
-                let step = (a.len() / 32).max(1);
+                let step = (a.len() / 16).max(1);
                 for &i in a.iter().step_by(step) {
                     let pi = w(i);
                     let d = b

@@ -1,0 +1,1 @@
+"""Benchmarks: each module has a ``main()`` printing a Markdown table."""
