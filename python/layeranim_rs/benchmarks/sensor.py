@@ -100,7 +100,8 @@ def run() -> list[tuple[str, str, str]]:
         (
             "decode stream (256-point stripes, 64 KiB chunks)",
             f"{len(sub) / t_dec / 1e6:.0f} MB/s",
-            f"{st.frames / t_dec:,.0f} frames/s; {len(sub) / t_dec / 92_160:,.0f}× a 921,600-baud line",
+            f"{st.frames / t_dec:,.0f} frames/s; "
+            f"{len(sub) / t_dec / 92_160:,.0f}× a 921,600-baud line",
         )
     )
     rng = np.random.default_rng(0)
