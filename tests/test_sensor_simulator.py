@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import os
 import socket
 import threading
@@ -13,7 +12,7 @@ import pytest
 
 import layeranim_rs as la
 from layeranim_rs.sensor import calibration, link, patches, simulator
-from sensor_frames import torus, uv_sphere
+from sensor_frames import uv_sphere
 
 R = 0.1  # a 10 cm calibration sphere
 
@@ -159,17 +158,5 @@ def test_sweep_patches_follow_the_surface_and_never_bridge(sphere):
         assert (np.einsum("ij,ij->i", fn, centres) > 0).mean() > 0.99
 
 
-@pytest.mark.skipif(
-    importlib.util.find_spec("layeranim_rs.fusion") is None and not hasattr(la, "fuse"),
-    reason="fusion (issue 4) is not in this build: layeranim_rs.fuse does not exist yet",
-)
-def test_fused_scan_of_a_closed_object_lies_within_two_sigma():  # pragma: no cover
-    mesh = la.TriMesh(*torus(0.1, 0.035, 160, 80))
-    scan = simulator.simulate(mesh, sweeps=40, stripes_per_sweep=80, points_per_stripe=160, seed=1)
-    ps = patches.sweep_patches(scan.frames)
-    fused = la.fuse(
-        [p.mesh for p in ps], voxel_size=scan.sigma, d_max=4 * scan.sigma, sigma=scan.sigma
-    )
-    tree = la.AabbTree(mesh)
-    _, _, d = tree.closest_points(np.ascontiguousarray(fused.vertices, dtype=np.float64))
-    assert np.sqrt(np.mean(d**2)) <= 2 * scan.sigma
+# The 'fused scan lies within 2σ' requirement is tested end to end in Rust, on the
+# fusion core: rust/tests/sensor_fusion.rs.

@@ -4,5 +4,5 @@ pub mod closest_point;
 pub mod implicit;
 pub mod normal_volume;
 pub mod range_grid;
-pub mod sphere_fit;
 pub mod ray_triangle;
+pub mod sphere_fit;

@@ -190,7 +190,9 @@ mod tests {
     #[test]
     fn degenerate_input_is_rejected() {
         assert!(fit_sphere(&[[0.0; 3]; 3], None).is_err());
-        let plane: Vec<[f32; 3]> = (0..20).map(|i| [i as f32, (i * i % 7) as f32, 0.0]).collect();
+        let plane: Vec<[f32; 3]> = (0..20)
+            .map(|i| [i as f32, (i * i % 7) as f32, 0.0])
+            .collect();
         assert!(fit_sphere(&plane, None).is_err());
         assert!(fit_sphere(&[[f32::NAN, 0.0, 0.0]; 5], None).is_err());
     }

@@ -259,14 +259,19 @@ pub fn simulate(mesh: &TriMesh, p: &SimParams) -> Result<SimScan> {
             let q_true = DQuat::from_mat3(&DMat3::from_cols(x, y, fwd)).normalize();
             let mut rng = Rng::new(p.seed, g as u64);
             // the tracker's report
-            let pos_rep = pos
-                + DVec3::new(rng.normal(), rng.normal(), rng.normal()) * p.position_noise;
+            let pos_rep =
+                pos + DVec3::new(rng.normal(), rng.normal(), rng.normal()) * p.position_noise;
             let rot_err = DQuat::from_scaled_axis(
                 DVec3::new(rng.normal(), rng.normal(), rng.normal()) * p.orientation_noise,
             );
             let q_rep = (q_true * rot_err).normalize();
             let pos_f = to_f32(pos_rep);
-            let quat_f = [q_rep.x as f32, q_rep.y as f32, q_rep.z as f32, q_rep.w as f32];
+            let quat_f = [
+                q_rep.x as f32,
+                q_rep.y as f32,
+                q_rep.z as f32,
+                q_rep.w as f32,
+            ];
             let q_recv = DQuat::from_xyzw(
                 quat_f[0] as f64,
                 quat_f[1] as f64,
@@ -414,7 +419,13 @@ mod tests {
         assert_eq!(a.positions.len(), 120);
         assert_eq!(a.points.len(), 120 * 64);
         let n_valid = a.valid.iter().filter(|&&v| v).count();
-        assert!(n_valid > 120 * 64 / 4, "{n_valid} {} {} {}", a.missed, a.grazing, a.occluded);
+        assert!(
+            n_valid > 120 * 64 / 4,
+            "{n_valid} {} {} {}",
+            a.missed,
+            a.grazing,
+            a.occluded
+        );
         assert_eq!(
             n_valid + a.missed + a.grazing + a.occluded + a.dropped,
             120 * 64

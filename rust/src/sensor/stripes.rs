@@ -262,7 +262,8 @@ pub fn stitch(st: &Stripes<'_>, params: StitchParams) -> Result<StripePatch> {
             } else if j + 1 == m {
                 true
             } else {
-                (w(a[i + 1]) - w(bj(j))).length_squared() <= (w(a[i]) - w(bj(j + 1))).length_squared()
+                (w(a[i + 1]) - w(bj(j))).length_squared()
+                    <= (w(a[i]) - w(bj(j + 1))).length_squared()
             };
             let tri = if advance_a {
                 i += 1;
@@ -303,7 +304,13 @@ pub fn stitch(st: &Stripes<'_>, params: StitchParams) -> Result<StripePatch> {
     let vertices: Vec<[f32; 3]> = used.iter().map(|&i| world[i as usize]).collect();
     let faces: Vec<[u32; 3]> = faces
         .iter()
-        .map(|f| [remap[f[0] as usize], remap[f[1] as usize], remap[f[2] as usize]])
+        .map(|f| {
+            [
+                remap[f[0] as usize],
+                remap[f[1] as usize],
+                remap[f[2] as usize],
+            ]
+        })
         .collect();
     // each point's stripe, for its view direction
     let stripe_of = |i: u32| -> usize { st.offsets.partition_point(|&o| o <= i) - 1 };
@@ -352,7 +359,13 @@ mod tests {
         n_stripes: usize,
         n_points: usize,
         hole: Option<(f64, f64)>,
-    ) -> (Vec<[f32; 3]>, Vec<[f32; 4]>, Vec<u32>, Vec<[f32; 3]>, Vec<bool>) {
+    ) -> (
+        Vec<[f32; 3]>,
+        Vec<[f32; 4]>,
+        Vec<u32>,
+        Vec<[f32; 3]>,
+        Vec<bool>,
+    ) {
         let q = DQuat::from_rotation_x(std::f64::consts::PI); // sensor z → world −z
         let (mut pos, mut quat, mut off, mut pts, mut valid) =
             (vec![], vec![], vec![0u32], vec![], vec![]);
