@@ -353,19 +353,18 @@ mod tests {
     use super::*;
     use crate::mesh::Topology;
 
-    /// A plane z = 0 seen from z = +1 by stripes along x, stepping in y, with a
-    /// sensor frame rotated so that the sensor looks down (−z).
-    fn plane_stripes(
-        n_stripes: usize,
-        n_points: usize,
-        hole: Option<(f64, f64)>,
-    ) -> (
+    /// positions, quaternions, offsets, points, valid
+    type StripeArrays = (
         Vec<[f32; 3]>,
         Vec<[f32; 4]>,
         Vec<u32>,
         Vec<[f32; 3]>,
         Vec<bool>,
-    ) {
+    );
+
+    /// A plane z = 0 seen from z = +1 by stripes along x, stepping in y, with a
+    /// sensor frame rotated so that the sensor looks down (−z).
+    fn plane_stripes(n_stripes: usize, n_points: usize, hole: Option<(f64, f64)>) -> StripeArrays {
         let q = DQuat::from_rotation_x(std::f64::consts::PI); // sensor z → world −z
         let (mut pos, mut quat, mut off, mut pts, mut valid) =
             (vec![], vec![], vec![0u32], vec![], vec![]);
