@@ -51,7 +51,7 @@ def _server(chunks_per_conn, ready, port_box, close_after=True):
     for data in chunks_per_conn:
         conn, _ = srv.accept()
         # pyserial's open() flushes what arrived before it returned: let it finish
-        time.sleep(0.2)
+        time.sleep(0.5)
         for i in range(0, len(data), 1000):
             conn.sendall(data[i : i + 1000])
         time.sleep(0.1)
