@@ -34,6 +34,7 @@ mod _core {
         m.add_function(wrap_pyfunction!(super::sensor::stripes_to_world, m)?)?;
         m.add_function(wrap_pyfunction!(super::sensor::fit_sphere, m)?)?;
         m.add_function(wrap_pyfunction!(super::implicit::sample_capsules, m)?)?;
+        m.add_function(wrap_pyfunction!(super::implicit::polygonise, m)?)?;
         m.add_function(wrap_pyfunction!(super::io::obj_load, m)?)?;
         m.add_function(wrap_pyfunction!(super::io::obj_dumps, m)?)?;
         Ok(())
