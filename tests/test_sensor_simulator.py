@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import socket
 import threading
@@ -12,7 +13,7 @@ import pytest
 
 import layeranim_rs as la
 from layeranim_rs.sensor import calibration, link, patches, simulator
-from sensor_frames import uv_sphere
+from sensor_frames import torus, uv_sphere
 
 R = 0.1  # a 10 cm calibration sphere
 
@@ -160,3 +161,29 @@ def test_sweep_patches_follow_the_surface_and_never_bridge(sphere):
 
 # The 'fused scan lies within 2σ' requirement is tested end to end in Rust, on the
 # fusion core: rust/tests/sensor_fusion.rs.
+
+
+def _has_fusion() -> bool:
+    try:
+        return importlib.util.find_spec("layeranim_rs.fusion") is not None
+    except ImportError:
+        return False
+
+
+@pytest.mark.skipif(
+    not _has_fusion(),
+    reason="fusion's Python API (layeranim_rs.fusion.fuse, issue 4) is not in this build; "
+    "the same check runs on the Rust core in rust/tests/sensor_fusion.rs",
+)
+def test_recording_of_a_closed_object_fuses_within_two_sigma(tmp_path):
+    from layeranim_rs.fusion import fuse  # type: ignore[import-not-found, unused-ignore]
+
+    mesh = la.TriMesh(*torus(0.1, 0.035, 160, 80))
+    scan = simulator.simulate(mesh, sweeps=32, stripes_per_sweep=40, points_per_stripe=64, seed=7)
+    simulator.write_recording(scan, tmp_path / "rec")
+    rec = link.Recording(tmp_path / "rec")
+    ps = patches.sweep_patches(rec.frames)
+    fused = fuse([p.mesh for p in ps], voxel_size=2e-3, sigma=scan.sigma)
+    _, _, d = la.AabbTree(mesh).closest_points(np.ascontiguousarray(fused.vertices, np.float64))
+    assert np.sqrt(np.mean(d**2)) <= 2 * scan.sigma
+    assert fused.area() > 0.8 * mesh.area()
