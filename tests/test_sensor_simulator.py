@@ -187,3 +187,25 @@ def test_recording_of_a_closed_object_fuses_within_two_sigma(tmp_path):
     _, _, d = la.AabbTree(mesh).closest_points(np.ascontiguousarray(fused.vertices, np.float64))
     assert np.sqrt(np.mean(d**2)) <= 2 * scan.sigma
     assert fused.area() > 0.8 * mesh.area()
+
+
+def test_scan_of_the_stanford_bunny_streams_stitches_and_calibrates_consistently(
+    shared_data, tmp_path
+):
+    from conftest import need
+
+    mesh = la.load_mesh(need(shared_data / "bunny_reference" / "bun_zipper.ply"))
+    scan = simulator.simulate(mesh, sweeps=10, stripes_per_sweep=60, points_per_stripe=128, seed=4)
+    assert scan.counts["valid"] > 20_000 and scan.counts["occluded"] > 0
+    simulator.write_recording(scan, tmp_path / "bunny.rec")
+    rec = link.Recording(tmp_path / "bunny.rec")
+    assert rec.frames == scan.frames
+    ps = patches.sweep_patches(rec.frames)
+    assert len(ps) >= 8
+    tree = la.AabbTree(mesh)
+    for p in ps:
+        v = np.ascontiguousarray(p.mesh.vertices, np.float64)
+        _, _, d = tree.closest_points(v)
+        # patch vertices are measured points: within a few σ of the true surface
+        assert np.sqrt(np.mean(d**2)) < 2 * scan.sigma
+        assert p.mesh.topology()["consistently_oriented"]
