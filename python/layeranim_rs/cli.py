@@ -21,6 +21,8 @@ _COMMANDS = [
     "calibrate",
     "build",
     "animate",
+    "skeleton",
+    "motion",
 ]
 
 
