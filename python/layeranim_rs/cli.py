@@ -23,6 +23,8 @@ _COMMANDS = [
     "animate",
     "skeleton",
     "motion",
+    "bundle",
+    "convert",
 ]
 
 
