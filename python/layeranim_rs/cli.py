@@ -20,6 +20,8 @@ _COMMANDS = [
     "render",
     "fit",
     "view",
+    "scan",
+    "calibrate",
     "build",
     "animate",
     "skeleton",

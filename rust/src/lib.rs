@@ -22,6 +22,7 @@ pub mod mapping;
 pub mod math;
 pub mod mesh;
 pub mod render;
+pub mod sensor;
 pub mod simplify;
 pub mod skeleton;
 pub mod spatial;

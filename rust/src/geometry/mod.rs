@@ -5,3 +5,4 @@ pub mod implicit;
 pub mod normal_volume;
 pub mod range_grid;
 pub mod ray_triangle;
+pub mod sphere_fit;

@@ -10,6 +10,7 @@ mod io;
 mod mapping;
 mod mesh;
 mod render;
+mod sensor;
 mod skeleton;
 mod spatial;
 
@@ -37,6 +38,10 @@ mod _core {
         m.add_function(wrap_pyfunction!(super::mesh::triangulate_range_grid, m)?)?;
         m.add_function(wrap_pyfunction!(super::render::render, m)?)?;
         m.add_function(wrap_pyfunction!(super::render::fit_camera, m)?)?;
+        m.add_function(wrap_pyfunction!(super::sensor::simulate_scan, m)?)?;
+        m.add_function(wrap_pyfunction!(super::sensor::stitch_stripes, m)?)?;
+        m.add_function(wrap_pyfunction!(super::sensor::stripes_to_world, m)?)?;
+        m.add_function(wrap_pyfunction!(super::sensor::fit_sphere, m)?)?;
         m.add_function(wrap_pyfunction!(super::implicit::sample_capsules, m)?)?;
         m.add_function(wrap_pyfunction!(super::implicit::polygonise, m)?)?;
         m.add_function(wrap_pyfunction!(super::io::obj_load, m)?)?;
