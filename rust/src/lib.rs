@@ -13,9 +13,11 @@
 //! counter-clockwise faces), solvers compute in `f64`, parallel work is split over
 //! outputs and combined in a fixed order so that any thread count gives the same bytes.
 
+pub mod deform;
 pub mod error;
 pub mod geometry;
 pub mod io;
+pub mod mapping;
 pub mod math;
 pub mod mesh;
 pub mod skeleton;

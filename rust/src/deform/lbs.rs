@@ -1,0 +1,128 @@
+//! Based on: linear-blend skinning (beyond the paper; SPEC §0 lets the control layer
+//! use other deformers): `P' = Σ_j w_j (D_j (P − J_j,rest) + J_j)` with
+//! `D_j = R_j R_j,rest⁻¹` the rotation of joint `j` from rest.
+
+use rayon::prelude::*;
+
+use super::{check_io, Deformer, SkinWeights};
+use crate::error::{Error, Result};
+use crate::math::{DMat3, DQuat, DVec3};
+use crate::mesh::TriMesh;
+use crate::skeleton::{rest_world, Skeleton, WorldPose};
+
+/// Rest joint positions and inverse rest rotations (shared with DQS).
+pub(crate) struct RestJoints {
+    pub positions: Vec<DVec3>,
+    pub inv: Vec<DQuat>,
+}
+
+impl RestJoints {
+    pub fn new(s: &Skeleton) -> Self {
+        let w = rest_world(s);
+        RestJoints {
+            positions: w.positions.iter().map(|p| DVec3::from_array(*p)).collect(),
+            inv: w
+                .rotations
+                .iter()
+                .map(|r| DQuat::from_array(*r).inverse())
+                .collect(),
+        }
+    }
+
+    /// Per joint: `(D_j, t_j)` with `X ↦ D_j X + t_j`.
+    pub fn transforms(&self, world: &WorldPose) -> Vec<(DQuat, DVec3)> {
+        (0..self.inv.len())
+            .map(|j| {
+                let d = (DQuat::from_array(world.rotations[j]) * self.inv[j]).normalize();
+                let t = DVec3::from_array(world.positions[j]) - d * self.positions[j];
+                (d, t)
+            })
+            .collect()
+    }
+}
+
+pub(crate) fn check_weights(mesh: &TriMesh, s: &Skeleton, w: &SkinWeights) -> Result<()> {
+    if w.len() != mesh.n_vertices() || w.n_joints() != s.len() {
+        return Err(Error::Shape {
+            what: "skin weights".into(),
+            expected: format!(
+                "{} vertices (the mesh's) over {} joints (the skeleton's)",
+                mesh.n_vertices(),
+                s.len()
+            ),
+            got: format!("{} vertices over {} joints", w.len(), w.n_joints()),
+        });
+    }
+    Ok(())
+}
+
+/// Linear-blend skinning of a control model.
+#[derive(Debug, Clone)]
+pub struct LinearBlendSkinning {
+    skeleton: Skeleton,
+    rest: Vec<[f32; 3]>,
+    weights: SkinWeights,
+    rest_pos: Vec<DVec3>,
+    rest_inv: Vec<DQuat>,
+}
+
+impl LinearBlendSkinning {
+    /// `mesh`: the control model at rest (#V); `weights`: #V rows over the skeleton's
+    /// joints.
+    pub fn new(mesh: &TriMesh, skeleton: &Skeleton, weights: SkinWeights) -> Result<Self> {
+        check_weights(mesh, skeleton, &weights)?;
+        let rj = RestJoints::new(skeleton);
+        Ok(LinearBlendSkinning {
+            skeleton: skeleton.clone(),
+            rest: mesh.vertices().to_vec(),
+            weights,
+            rest_pos: rj.positions,
+            rest_inv: rj.inv,
+        })
+    }
+
+    /// The weights.
+    pub fn weights(&self) -> &SkinWeights {
+        &self.weights
+    }
+}
+
+impl Deformer for LinearBlendSkinning {
+    fn skeleton(&self) -> &Skeleton {
+        &self.skeleton
+    }
+
+    fn rest_positions(&self) -> &[[f32; 3]] {
+        &self.rest
+    }
+
+    fn deform_world_into(&self, world: &WorldPose, out: &mut [[f32; 3]]) -> Result<()> {
+        check_io(&self.skeleton, world, self.rest.len(), out)?;
+        let rj = RestJoints {
+            positions: self.rest_pos.clone(),
+            inv: self.rest_inv.clone(),
+        };
+        let m: Vec<(DMat3, DVec3)> = rj
+            .transforms(world)
+            .into_iter()
+            .map(|(d, t)| (DMat3::from_quat(d), t))
+            .collect();
+        const CHUNK: usize = 512;
+        out.par_chunks_mut(CHUNK)
+            .enumerate()
+            .for_each(|(c, chunk)| {
+                for (k, o) in chunk.iter_mut().enumerate() {
+                    let v = c * CHUNK + k;
+                    let p = crate::math::dv(self.rest[v]);
+                    let (js, ws) = self.weights.of(v);
+                    let mut acc = DVec3::ZERO;
+                    for (&j, &w) in js.iter().zip(ws) {
+                        let (r, t) = &m[j as usize];
+                        acc += w * (*r * p + *t);
+                    }
+                    *o = [acc.x as f32, acc.y as f32, acc.z as f32];
+                }
+            });
+        Ok(())
+    }
+}
