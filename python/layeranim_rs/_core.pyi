@@ -1,4 +1,5 @@
 # Hand-written stubs of the compiled core, checked by `mypy.stubtest` (make lint).
+from os import PathLike
 from typing import Any, final
 
 import numpy as np
@@ -85,3 +86,18 @@ class AabbTree:
     def ray_cast(
         self, origins: npt.NDArray[Any], directions: npt.NDArray[Any], t_max: float = ...
     ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float64], npt.NDArray[np.float64]]: ...
+
+def sample_capsules(
+    a: npt.NDArray[Any],
+    b: npt.NDArray[Any],
+    radii: npt.NDArray[Any],
+    origin: tuple[float, float, float] | list[float],
+    spacing: float,
+    dims: tuple[int, int, int] | list[int],
+    blend: float = 0.0,
+    relief: tuple[float, float] | None = None,
+) -> npt.NDArray[np.float32]: ...
+def obj_load(path: str | PathLike[str]) -> tuple[TriMesh, list[str]]: ...
+def obj_dumps(
+    mesh: TriMesh, mtl_name: str | None = None, texture: str | None = None
+) -> tuple[str, str | None]: ...
