@@ -9,6 +9,7 @@ mod implicit;
 mod io;
 mod mesh;
 mod spatial;
+mod skeleton;
 
 use pyo3::prelude::*;
 
@@ -21,6 +22,7 @@ mod _core {
     use super::mesh::PyTriMesh;
     #[pymodule_export]
     use super::spatial::PyAabbTree;
+    use super::skeleton::{PyPose, PySkeleton};
 
     use pyo3::prelude::*;
 
@@ -31,6 +33,12 @@ mod _core {
         m.add_function(wrap_pyfunction!(super::implicit::sample_capsules, m)?)?;
         m.add_function(wrap_pyfunction!(super::io::obj_load, m)?)?;
         m.add_function(wrap_pyfunction!(super::io::obj_dumps, m)?)?;
+        m.add_function(wrap_pyfunction!(super::skeleton::euler_to_quat, m)?)?;
+        m.add_function(wrap_pyfunction!(super::skeleton::quat_to_euler, m)?)?;
+        m.add_function(wrap_pyfunction!(super::skeleton::two_bone_ik, m)?)?;
+        m.add_function(wrap_pyfunction!(super::skeleton::sample_rotation_track, m)?)?;
+        m.add_function(wrap_pyfunction!(super::skeleton::sample_vector_track, m)?)?;
+        m.add_function(wrap_pyfunction!(super::skeleton::retarget_clip, m)?)?;
         Ok(())
     }
 }
