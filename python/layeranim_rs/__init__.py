@@ -8,11 +8,14 @@ pipeline and the ``layeranim`` command line.
 
 from layeranim_rs._core import (
     AabbTree,
+    DualQuaternionSkinning,
     FormatError,
     InvalidInputError,
     LayeranimError,
+    LinearBlendSkinning,
     Pose,
     Skeleton,
+    SkeletonBinding,
     TriMesh,
     __version__,
     euler_to_quat,
@@ -22,15 +25,19 @@ from layeranim_rs._core import (
 from layeranim_rs.io import load_mesh, load_skeleton, save_mesh, save_skeleton
 from layeranim_rs.motion import Motion, load_motion, save_motion
 from layeranim_rs.retarget import retarget
+from layeranim_rs.segments import save_segment_ply, segment_colours
 
 __all__ = [
     "AabbTree",
+    "DualQuaternionSkinning",
     "FormatError",
     "InvalidInputError",
     "LayeranimError",
+    "LinearBlendSkinning",
     "Motion",
     "Pose",
     "Skeleton",
+    "SkeletonBinding",
     "TriMesh",
     "__version__",
     "euler_to_quat",
@@ -41,6 +48,8 @@ __all__ = [
     "retarget",
     "save_mesh",
     "save_motion",
+    "save_segment_ply",
     "save_skeleton",
+    "segment_colours",
     "two_bone_ik",
 ]

@@ -85,8 +85,8 @@ fn main() {
         let (mesh, s) = cylinder(around, along);
         let b = SkeletonBinding::bind(&mesh, &s, &[]).unwrap();
         let w = SkinWeights::from_binding(&b);
-        let lbs = LinearBlendSkinning::new(&mesh, &s, w.clone()).unwrap();
-        let dqs = DualQuaternionSkinning::new(&mesh, &s, w).unwrap();
+        let lbs = LinearBlendSkinning::new(mesh.vertices(), &s, w.clone()).unwrap();
+        let dqs = DualQuaternionSkinning::new(mesh.vertices(), &s, w).unwrap();
         let ds: [(&str, &dyn Deformer); 3] = [("joint-plane", &b), ("LBS", &lbs), ("DQS", &dqs)];
         for (name, d) in ds {
             for threads in [1, 0] {

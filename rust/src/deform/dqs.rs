@@ -8,8 +8,8 @@ use rayon::prelude::*;
 use super::lbs::{check_weights, RestJoints};
 use super::{check_io, Deformer, SkinWeights};
 use crate::error::Result;
+use crate::mapping::SkeletonBinding;
 use crate::math::{DQuat, DVec3};
-use crate::mesh::TriMesh;
 use crate::skeleton::{Skeleton, WorldPose};
 
 /// Dual-quaternion skinning of a control model.
@@ -23,18 +23,29 @@ pub struct DualQuaternionSkinning {
 }
 
 impl DualQuaternionSkinning {
-    /// `mesh`: the control model at rest (#V); `weights`: #V rows over the skeleton's
-    /// joints.
-    pub fn new(mesh: &TriMesh, skeleton: &Skeleton, weights: SkinWeights) -> Result<Self> {
-        check_weights(mesh, skeleton, &weights)?;
+    /// `rest`: the control model's rest positions (#V×3); `weights`: #V rows over the
+    /// skeleton's joints.
+    pub fn new(rest: &[[f32; 3]], skeleton: &Skeleton, weights: SkinWeights) -> Result<Self> {
+        check_weights(rest.len(), skeleton, &weights)?;
         let rj = RestJoints::new(skeleton);
         Ok(DualQuaternionSkinning {
             skeleton: skeleton.clone(),
-            rest: mesh.vertices().to_vec(),
+            rest: rest.to_vec(),
             weights,
             rest_pos: rj.positions,
             rest_inv: rj.inv,
         })
+    }
+
+    /// With automatic weights from a point-to-line binding
+    /// ([`SkinWeights::from_binding`]).
+    pub fn from_binding(binding: &SkeletonBinding) -> Self {
+        Self::new(
+            binding.rest_positions(),
+            binding.skeleton(),
+            SkinWeights::from_binding(binding),
+        )
+        .expect("the binding's weights match its mesh and skeleton")
     }
 
     /// The weights.

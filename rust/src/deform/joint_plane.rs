@@ -23,7 +23,9 @@
 //!    `P' = α J'_i + (1−α) J'_j + (α h_i + (1−α) h_j) s' + w`; `α ∈ {0, 1}` gives the
 //!    plane points exactly, so the deformation is seamless.
 //! 3. **Thinning correction** (the paper's): move `P'` along the line from its nearest
-//!    point `N` on the segment so that `|P' − N|` is the rest distance `d0`. After
+//!    point `N` on the segment so that `|P' − N|` is the rest distance `d0` (times
+//!    `α λ_i + (1 − α) λ_j`, the fractions of the rest distance the two planes reached:
+//!    1 unless the on-plane stretch hit [`MAX_PLANE_STRETCH`]). After
 //!    step 1 a vertex on a joint plane is already at its rest distance from both
 //!    segments, so the correction is the identity there and stays continuous across
 //!    the plane; between planes it removes what blending two oblique planes shrank.
@@ -105,25 +107,39 @@ impl SkeletonBinding {
     }
 }
 
-/// Plane offset with the on-plane distance correction (step 1).
+/// Plane offset with the on-plane distance correction (step 1), and the fraction of
+/// the rest distance it reaches (1 unless the stretch was capped).
 #[inline(always)]
-fn plane_offset(x: DVec3, y: DVec3, z: DVec3, c: [f64; 3], f0: f64, s: DVec3, sign: f64) -> DVec3 {
+fn plane_offset(
+    x: DVec3,
+    y: DVec3,
+    z: DVec3,
+    c: [f64; 3],
+    f0: f64,
+    s: DVec3,
+    sign: f64,
+) -> (DVec3, f64) {
     let u = c[0] * x + c[2] * z;
     let rho2 = c[0] * c[0] + c[2] * c[2];
-    let g = if rho2 > 0.0 {
+    let (g, lam) = if rho2 > 0.0 {
         let cc = sign * u.dot(s) / rho2.sqrt();
-        f0 / plane_factor(cc).max(f0 / MAX_PLANE_STRETCH)
+        let f = plane_factor(cc);
+        if f * MAX_PLANE_STRETCH >= f0 {
+            (f0 / f, 1.0)
+        } else {
+            (MAX_PLANE_STRETCH, MAX_PLANE_STRETCH * f / f0)
+        }
     } else {
-        1.0
+        (1.0, 1.0)
     };
-    g * u + c[1] * y
+    (g * u + c[1] * y, lam)
 }
 
 #[inline(always)]
 fn deform_term(t: &Term, pp: &PairPose) -> DVec3 {
     let s = pp.s;
-    let ri = plane_offset(pp.xi, pp.yi, pp.zi, t.prox, t.f_prox, s, 1.0);
-    let rj = plane_offset(pp.xj, pp.yj, pp.zj, t.dist, t.f_dist, s, -1.0);
+    let (ri, lam_i) = plane_offset(pp.xi, pp.yi, pp.zi, t.prox, t.f_prox, s, 1.0);
+    let (rj, lam_j) = plane_offset(pp.xj, pp.yj, pp.zj, t.dist, t.f_dist, s, -1.0);
     let (hi, hj) = (ri.dot(s), rj.dot(s));
     let (wi, wj) = (ri - hi * s, rj - hj * s);
     let a = t.alpha;
@@ -140,13 +156,16 @@ fn deform_term(t: &Term, pp: &PairPose) -> DVec3 {
         a * d1 + b * d2
     };
     let p = a * pp.ji + b * pp.jj + (a * hi + b * hj) * s + w;
-    // thinning correction: restore the rest distance to the segment
-    let lam = (p - pp.ji).dot(s).clamp(0.0, pp.len);
-    let n = pp.ji + lam * s;
+    // thinning correction: restore the rest distance to the segment (times the fraction
+    // the planes reached, so that it stays the identity on a plane whose stretch was
+    // capped)
+    let foot = (p - pp.ji).dot(s).clamp(0.0, pp.len);
+    let n = pp.ji + foot * s;
     let d = p - n;
     let dl = d.length();
-    if dl > 1e-12 && t.d0 > 0.0 {
-        n + d * (t.d0 / dl)
+    let target = t.d0 * (a * lam_i + b * lam_j);
+    if dl > 1e-12 && target > 0.0 {
+        n + d * (target / dl)
     } else {
         p
     }
@@ -242,7 +261,7 @@ mod tests {
         let b = SkeletonBinding::bind(&mesh, &s, &[]).unwrap();
         let v0 = mesh.signed_volume();
         for (deg, vol_tol, bulge_max) in
-            [(45.0, 0.01, 1.01), (90.0, 0.01, 1.01), (135.0, 0.05, 1.02)]
+            [(45.0, 0.01, 1.01), (90.0, 0.01, 1.01), (135.0, 0.07, 1.02)]
         {
             let pose = bend_pose(&s, f64::to_radians(deg));
             let out = b.deform(&pose).unwrap();
@@ -288,6 +307,7 @@ mod tests {
             bend_pose(&s, FRAC_PI_2),
             bend_pose(&s, 2.3),
             bend_twist_pose(&s, 1.0, 1.5),
+            bend_twist_pose(&s, 2.27, 1.05),
             twist_pose(&s, 1.2),
         ] {
             let a = lower.deform(&pose).unwrap();
@@ -339,8 +359,8 @@ mod tests {
         let (mesh, s) = cylinder_chain();
         let b = SkeletonBinding::bind(&mesh, &s, &[]).unwrap();
         let w = SkinWeights::from_binding(&b);
-        let lbs = LinearBlendSkinning::new(&mesh, &s, w.clone()).unwrap();
-        let dqs = DualQuaternionSkinning::new(&mesh, &s, w).unwrap();
+        let lbs = LinearBlendSkinning::new(mesh.vertices(), &s, w.clone()).unwrap();
+        let dqs = DualQuaternionSkinning::new(mesh.vertices(), &s, w).unwrap();
         let v0 = mesh.signed_volume();
         let deformers: [(&str, &dyn Deformer); 3] =
             [("joint-plane", &b), ("lbs", &lbs), ("dqs", &dqs)];

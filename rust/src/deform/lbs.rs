@@ -6,8 +6,8 @@ use rayon::prelude::*;
 
 use super::{check_io, Deformer, SkinWeights};
 use crate::error::{Error, Result};
+use crate::mapping::SkeletonBinding;
 use crate::math::{DMat3, DQuat, DVec3};
-use crate::mesh::TriMesh;
 use crate::skeleton::{rest_world, Skeleton, WorldPose};
 
 /// Rest joint positions and inverse rest rotations (shared with DQS).
@@ -41,13 +41,13 @@ impl RestJoints {
     }
 }
 
-pub(crate) fn check_weights(mesh: &TriMesh, s: &Skeleton, w: &SkinWeights) -> Result<()> {
-    if w.len() != mesh.n_vertices() || w.n_joints() != s.len() {
+pub(crate) fn check_weights(n: usize, s: &Skeleton, w: &SkinWeights) -> Result<()> {
+    if w.len() != n || w.n_joints() != s.len() {
         return Err(Error::Shape {
             what: "skin weights".into(),
             expected: format!(
                 "{} vertices (the mesh's) over {} joints (the skeleton's)",
-                mesh.n_vertices(),
+                n,
                 s.len()
             ),
             got: format!("{} vertices over {} joints", w.len(), w.n_joints()),
@@ -67,18 +67,29 @@ pub struct LinearBlendSkinning {
 }
 
 impl LinearBlendSkinning {
-    /// `mesh`: the control model at rest (#V); `weights`: #V rows over the skeleton's
-    /// joints.
-    pub fn new(mesh: &TriMesh, skeleton: &Skeleton, weights: SkinWeights) -> Result<Self> {
-        check_weights(mesh, skeleton, &weights)?;
+    /// `rest`: the control model's rest positions (#V×3); `weights`: #V rows over the
+    /// skeleton's joints.
+    pub fn new(rest: &[[f32; 3]], skeleton: &Skeleton, weights: SkinWeights) -> Result<Self> {
+        check_weights(rest.len(), skeleton, &weights)?;
         let rj = RestJoints::new(skeleton);
         Ok(LinearBlendSkinning {
             skeleton: skeleton.clone(),
-            rest: mesh.vertices().to_vec(),
+            rest: rest.to_vec(),
             weights,
             rest_pos: rj.positions,
             rest_inv: rj.inv,
         })
+    }
+
+    /// With automatic weights from a point-to-line binding
+    /// ([`SkinWeights::from_binding`]).
+    pub fn from_binding(binding: &SkeletonBinding) -> Self {
+        Self::new(
+            binding.rest_positions(),
+            binding.skeleton(),
+            SkinWeights::from_binding(binding),
+        )
+        .expect("the binding's weights match its mesh and skeleton")
     }
 
     /// The weights.

@@ -18,7 +18,7 @@
 //! let s = Skeleton::new(vec!["a".into(), "b".into()], vec![None, Some(0)],
 //!                       vec![[0.0, 0.0, 0.0], [0.0, 1.0, 0.0]], None).unwrap();
 //! let binding = SkeletonBinding::bind(&mesh, &s, &[]).unwrap();
-//! let lbs = LinearBlendSkinning::new(&mesh, &s, SkinWeights::from_binding(&binding)).unwrap();
+//! let lbs = LinearBlendSkinning::new(mesh.vertices(), &s, SkinWeights::from_binding(&binding)).unwrap();
 //! for d in [&binding as &dyn Deformer, &lbs] {
 //!     let out = d.deform(&Pose::rest(&s)).unwrap();       // #V×3, exact at rest
 //!     assert!((out[1][1] - 1.5).abs() < 1e-6);

@@ -99,8 +99,8 @@ pub struct BindReport {
     pub bracketed: usize,
     /// vertices bracketed by no allowed segment: nearest segment, `α` clamped
     pub clamped: usize,
-    /// vertices whose bracketing segments were all hidden behind the surface (the
-    /// nearest was taken anyway)
+    /// vertices from which no allowed segment is visible (its nearest point hidden
+    /// behind the surface): the nearest (bracketing if any) was taken anyway
     pub occluded: usize,
     /// vertices for which a constraint plane forbade at least one segment
     pub constrained: usize,
@@ -348,11 +348,8 @@ impl SkeletonBinding {
                     cands.push((false, d, k));
                 }
             }
-            let bracketed = cands.iter().any(|c| c.0);
-            if bracketed {
-                cands.retain(|c| c.0);
-            }
-            cands.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.2.cmp(&b.2)));
+            // nearest first; bracketing before clamped
+            cands.sort_by(|a, b| b.0.cmp(&a.0).then(a.1.total_cmp(&b.1)).then(a.2.cmp(&b.2)));
             let visible = |k: usize| -> bool {
                 let Some(tree) = &tree else { return true };
                 let seg = &segments[k];
@@ -360,18 +357,25 @@ impl SkeletonBinding {
                 if d <= 1e-6 * size {
                     return true;
                 }
-                let dir = foot - p;
+                // tilt zero direction components a hair: the tree's slab test takes
+                // 0·∞ for a ray lying in a box face
+                let mut dir = foot - p;
+                let tiny = 1e-9 * d;
+                for c in [&mut dir.x, &mut dir.y, &mut dir.z] {
+                    if c.abs() < tiny {
+                        *c = tiny;
+                    }
+                }
                 let o = p + 1e-3 * dir;
                 tree.ray(o, dir, 1.0 - 2e-3).is_none()
             };
-            let chosen = cands
-                .iter()
-                .find(|c| visible(c.2))
-                .map(|c| c.2)
-                .unwrap_or_else(|| {
-                    out.occluded = bracketed;
-                    cands[0].2
-                });
+            // a visible bracketing segment, else a visible one with α clamped, else the
+            // nearest bracketing one (occluded), else the nearest
+            let (chosen, bracketed, occluded) = match cands.iter().find(|c| visible(c.2)) {
+                Some(c) => (c.2, c.0, false),
+                None => (cands[0].2, cands[0].0, true),
+            };
+            out.occluded = occluded;
             out.bracketed = bracketed;
             let seg = &segments[chosen];
             out.segment = seg.child as u32;
@@ -558,4 +562,199 @@ fn map_term(p: DVec3, fi: &Frame, fj: &Frame, s: DVec3, len: f64) -> (Term, bool
         },
         oblique,
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::deform::testkit::{cylinder_chain, dist};
+    use crate::deform::Deformer;
+    use crate::math::DQuat;
+    use crate::skeleton::Pose;
+
+    /// root(0) → 1 → {2 (left-up), 3 (right-up)}: a branching joint at 1.
+    fn y_skeleton() -> Skeleton {
+        Skeleton::new(
+            vec!["root".into(), "hub".into(), "l".into(), "r".into()],
+            vec![None, Some(0), Some(1), Some(1)],
+            vec![[0.0; 3], [0.0, 1.0, 0.0], [-0.6, 0.8, 0.0], [0.6, 0.8, 0.0]],
+            None,
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn branching_joint_blends_its_distal_planes_and_meets_each_branch() {
+        let s = y_skeleton();
+        let planes = JointPlanes::new(&s);
+        let kl = planes.index(1, Some(2)).unwrap();
+        let fl = planes.rest().frames[kl];
+        // points: below the hub (blended), and exactly on the left branch plane
+        let on_plane = {
+            let o = v3(fl.origin);
+            (o + 0.1 * v3(fl.x) + 0.05 * v3(fl.z)).to_array()
+        };
+        let pts = [[0.05, 0.5, 0.02], [0.0, 0.9, 0.05], on_plane];
+        let verts: Vec<[f32; 3]> = pts
+            .iter()
+            .map(|p| [p[0] as f32, p[1] as f32, p[2] as f32])
+            .collect();
+        let mesh = TriMesh::new(verts, vec![]).unwrap();
+        let everywhere = |seg: usize| Constraint {
+            point: [0.0, -100.0, 0.0],
+            normal: [0.0, 1.0, 0.0],
+            forbidden: vec![seg],
+        };
+        let b = SkeletonBinding::bind(&mesh, &s, &[everywhere(2), everywhere(3)]).unwrap();
+        for v in 0..3 {
+            assert_eq!(b.segments()[v], 1);
+            let t = b.terms_of(v);
+            assert_eq!(t.len(), 2, "one term per distal plane");
+            assert!((t.iter().map(|t| t.weight).sum::<f64>() - 1.0).abs() < 1e-12);
+        }
+        assert_eq!(b.report().branch_blended, 3);
+        let t = b.terms_of(2);
+        let wl = t
+            .iter()
+            .find(|t| b.pairs()[t.pair as usize].dist == kl)
+            .unwrap()
+            .weight;
+        assert!((wl - 1.0).abs() < 1e-9, "on the left plane: weight {wl}");
+        // the on-plane vertex lands on the same point from the left branch's segment
+        let left = SkeletonBinding::bind(&mesh, &s, &[everywhere(1), everywhere(3)]).unwrap();
+        assert_eq!(left.segments()[2], 2);
+        let mut rots = Pose::rest(&s).rotations().to_vec();
+        rots[0] = DQuat::from_rotation_x(0.3).to_array();
+        rots[1] = DQuat::from_rotation_z(0.7).to_array();
+        rots[2] = DQuat::from_rotation_y(0.9).to_array();
+        let pose = Pose::new(rots, [0.0; 3], None).unwrap();
+        let (a, c) = (b.deform(&pose).unwrap(), left.deform(&pose).unwrap());
+        assert!(dist(a[2], c[2]) < 1e-6, "{:?} vs {:?}", a[2], c[2]);
+        // exact at rest, including the blended vertices
+        let r = b.deform(&Pose::rest(&s)).unwrap();
+        for (p, q) in r.iter().zip(mesh.vertices()) {
+            assert!(dist(*p, *q) < 1e-6);
+        }
+    }
+
+    #[test]
+    fn fallbacks_are_counted_and_exact_at_rest() {
+        // vertices beyond the end effector and behind the root are bracketed by nothing
+        let s = y_skeleton();
+        let verts = vec![[0.0, -0.3, 0.1], [-0.8, 3.2, 0.0], [0.02, 0.4, 0.0]];
+        let mesh = TriMesh::new(verts.clone(), vec![]).unwrap();
+        let b = SkeletonBinding::bind(&mesh, &s, &[]).unwrap();
+        assert_eq!(b.report().clamped, 2, "{:?}", b.report());
+        assert_eq!(b.report().bracketed, 1);
+        let out = b.deform(&Pose::rest(&s)).unwrap();
+        for (p, q) in out.iter().zip(&verts) {
+            assert!(dist(*p, *q) < 1e-6, "{p:?} vs {q:?}");
+        }
+        let t = b.terms_of(0)[0];
+        assert!(t.alpha == 1.0, "clamped α");
+    }
+
+    /// A capped tube around the y axis moved to `x = cx`, from `y0` to `y1`.
+    fn tube(cx: f64, r: f64, y0: f64, y1: f64, v: &mut Vec<[f32; 3]>, f: &mut Vec<[u32; 3]>) {
+        let (around, along) = (24u32, 30u32);
+        let base = v.len() as u32;
+        for k in 0..=along {
+            let y = y0 + (y1 - y0) * k as f64 / along as f64;
+            for j in 0..around {
+                let t = std::f64::consts::TAU * j as f64 / around as f64;
+                v.push([(cx + r * t.cos()) as f32, y as f32, (-r * t.sin()) as f32]);
+            }
+        }
+        for k in 0..along {
+            for j in 0..around {
+                let a = base + k * around + j;
+                let b = base + k * around + (j + 1) % around;
+                f.push([a, b, b + around]);
+                f.push([a, b + around, a + around]);
+            }
+        }
+        let c0 = v.len() as u32;
+        v.push([cx as f32, y0 as f32, 0.0]);
+        v.push([cx as f32, y1 as f32, 0.0]);
+        let top = base + along * around;
+        for j in 0..around {
+            let jn = (j + 1) % around;
+            f.push([c0, base + jn, base + j]);
+            f.push([c0 + 1, top + j, top + jn]);
+        }
+    }
+
+    #[test]
+    fn visibility_keeps_torso_vertices_off_a_nearby_arm() {
+        // a wide torso (r = 0.5) and a thin arm beside it (r = 0.1, bone at x = 0.7): the
+        // torso's side vertices are nearer to the arm bone (0.2) than to their own (0.5)
+        // and bracketed by the arm's planes, but the arm's surface is in between
+        let (mut v, mut f) = (Vec::new(), Vec::new());
+        tube(0.0, 0.5, -0.2, 2.2, &mut v, &mut f);
+        let n_torso = v.len();
+        tube(0.7, 0.1, 0.2, 1.8, &mut v, &mut f);
+        let mesh = TriMesh::new(v, f).unwrap();
+        let s = Skeleton::new(
+            vec![
+                "root".into(),
+                "neck".into(),
+                "shoulder".into(),
+                "hand".into(),
+            ],
+            vec![None, Some(0), Some(0), Some(2)],
+            vec![[0.0; 3], [0.0, 2.0, 0.0], [0.7, 0.3, 0.0], [0.0, 1.4, 0.0]],
+            None,
+        )
+        .unwrap();
+        let b = SkeletonBinding::bind(&mesh, &s, &[]).unwrap();
+        let on_arm = (0..n_torso).filter(|&v| b.segments()[v] == 3).count();
+        assert_eq!(on_arm, 0, "torso vertices attached to the arm");
+        let arm = (n_torso..b.len()).filter(|&v| b.segments()[v] == 3).count();
+        assert!(
+            arm > (b.len() - n_torso) / 2,
+            "the arm's own vertices are on the arm"
+        );
+        assert!(b.report().occluded == 0, "{:?}", b.report());
+    }
+
+    #[test]
+    fn bad_input() {
+        let (mesh, s) = cylinder_chain();
+        let far = Skeleton::new(
+            vec!["a".into(), "b".into()],
+            vec![None, Some(0)],
+            vec![[5.0, 0.0, 0.0], [0.0, 1.0, 0.0]],
+            None,
+        )
+        .unwrap();
+        let e = SkeletonBinding::bind(&mesh, &far, &[]).unwrap_err();
+        assert!(e.to_string().contains("outside the control mesh"), "{e}");
+        let flat = Skeleton::new(
+            vec!["a".into(), "b".into()],
+            vec![None, Some(0)],
+            vec![[0.0; 3]; 2],
+            None,
+        )
+        .unwrap();
+        let e = SkeletonBinding::bind(&mesh, &flat, &[]).unwrap_err();
+        assert!(e.to_string().contains("non-zero length"), "{e}");
+        let bad = |normal: [f64; 3], forbidden: Vec<usize>| {
+            SkeletonBinding::bind(
+                &mesh,
+                &s,
+                &[Constraint {
+                    point: [0.0; 3],
+                    normal,
+                    forbidden,
+                }],
+            )
+            .unwrap_err()
+            .to_string()
+        };
+        assert!(bad([0.0; 3], vec![1]).contains("constraints[0]"));
+        assert!(bad([0.0, 1.0, 0.0], vec![0]).contains("not a segment"));
+        assert!(bad([0.0, 1.0, 0.0], vec![9]).contains("not a segment"));
+        let empty = TriMesh::new(vec![], vec![]).unwrap();
+        assert!(SkeletonBinding::bind(&empty, &s, &[]).is_err());
+    }
 }

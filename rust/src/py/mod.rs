@@ -3,13 +3,14 @@
 //! release the GIL → call the core → move the result into numpy).
 
 mod arrays;
+mod deform;
 mod detach;
 mod errors;
 mod implicit;
 mod io;
 mod mesh;
-mod spatial;
 mod skeleton;
+mod spatial;
 
 use pyo3::prelude::*;
 
@@ -17,12 +18,15 @@ use pyo3::prelude::*;
 #[pymodule]
 mod _core {
     #[pymodule_export]
+    use super::deform::{PyDualQuaternionSkinning, PyLinearBlendSkinning, PySkeletonBinding};
+    #[pymodule_export]
     use super::errors::{FormatError, InvalidInputError, LayeranimError};
     #[pymodule_export]
     use super::mesh::PyTriMesh;
     #[pymodule_export]
-    use super::spatial::PyAabbTree;
     use super::skeleton::{PyPose, PySkeleton};
+    #[pymodule_export]
+    use super::spatial::PyAabbTree;
 
     use pyo3::prelude::*;
 

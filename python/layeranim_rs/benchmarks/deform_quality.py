@@ -1,0 +1,301 @@
+"""Deformation quality of the control-model deformers side by side (SPEC §7):
+the joint-plane (point-to-line) deformer, linear-blend and dual-quaternion skinning.
+
+1. A capped cylinder of radius r = 0.15 around a two-segment chain (joints at y = 0,
+   1, 2; 32 × 81 rings), LBS/DQS with the automatic weights of the binding: volume
+   ratio and largest bulge (distance to the skeleton over rest distance) at 45°, 90°,
+   135° bends of the middle joint; volume ratio, smallest joint-ring radius (over r)
+   and twist linearity (largest deviation of a ring's turn from the linear ramp) at
+   90° and 180° twists of the end joint; cross-section areas; largest edge stretch.
+2. The MakeHuman body (``base.obj`` group ``body``, ``default.mhskel``; LBS/DQS with
+   ``default_weights.mhw``) driven by the CMU walk ``02_01.bvh`` retargeted to it: NaNs,
+   largest edge stretch and volume range over the clip, torso vertices attached to an
+   arm segment.
+
+``python -m layeranim_rs.benchmarks.deform_quality [DATA_DIR]`` prints Markdown tables.
+"""
+
+from __future__ import annotations
+
+import re
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from layeranim_rs._core import (
+    DualQuaternionSkinning,
+    LinearBlendSkinning,
+    Pose,
+    Skeleton,
+    SkeletonBinding,
+    TriMesh,
+)
+
+R = 0.15
+AROUND = 32
+ALONG = 80
+
+Deformer = SkeletonBinding | LinearBlendSkinning | DualQuaternionSkinning
+
+
+def cylinder(
+    radius: float = R, around: int = AROUND, along: int = ALONG
+) -> tuple[TriMesh, Skeleton]:
+    """Capped cylinder along +y from 0 to 2 around joints at y = 0, 1, 2. Vertex
+    ``k·around + j`` is ring ``k``, angle ``2πj/around`` from +x towards −z; the two
+    cap centres come last."""
+    k, j = np.meshgrid(np.arange(along + 1), np.arange(around), indexing="ij")
+    t = 2 * np.pi * j / around
+    v = np.stack([radius * np.cos(t), 2.0 * k / along, -radius * np.sin(t)], axis=-1)
+    v = np.concatenate([v.reshape(-1, 3), [[0, 0, 0], [0, 2, 0]]])
+    a = (k[:-1] * around + j[:-1]).ravel()
+    b = (k[:-1] * around + (j[:-1] + 1) % around).ravel()
+    m = around
+    faces = [np.stack([a, b, b + m], 1), np.stack([a, b + m, a + m], 1)]
+    c0, c1 = len(v) - 2, len(v) - 1
+    jj = np.arange(around)
+    top = along * around
+    faces.append(np.stack([np.full(around, c0), (jj + 1) % around, jj], 1))
+    faces.append(np.stack([np.full(around, c1), top + jj, top + (jj + 1) % around], 1))
+    mesh = TriMesh(v.astype(np.float32), np.concatenate(faces).astype(np.uint32))
+    skel = Skeleton(["root", "mid", "end"], [-1, 0, 1], np.array([[0, 0, 0], [0, 1, 0], [0, 1, 0.0]]))
+    return mesh, skel
+
+
+def _axis_quat(axis: int, deg: float) -> list[float]:
+    q = [0.0, 0.0, 0.0, np.cos(np.radians(deg) / 2)]
+    q[axis] = float(np.sin(np.radians(deg) / 2))
+    return q
+
+
+def chain_pose(bend_deg: float = 0.0, twist_deg: float = 0.0) -> Pose:
+    """Bend the middle joint about z, twist the end joint about its bone (y)."""
+    rot = np.array([[0, 0, 0, 1.0], _axis_quat(2, bend_deg), _axis_quat(1, twist_deg)])
+    return Pose(rot, [0.0, 0.0, 0.0])
+
+
+def _polyline_distance(p: npt.NDArray[Any], joints: npt.NDArray[Any]) -> npt.NDArray[Any]:
+    best = np.full(len(p), np.inf)
+    for a, b in zip(joints[:-1], joints[1:], strict=True):
+        d = b - a
+        lam = np.clip((p - a) @ d / (d @ d), 0, 1)
+        best = np.minimum(best, np.linalg.norm(p - a - lam[:, None] * d, axis=1))
+    return best
+
+
+def edges(mesh: TriMesh) -> npt.NDArray[np.int64]:
+    """Unique undirected edges ``(e, 2)``."""
+    f = mesh.faces.astype(np.int64)
+    e = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
+    return np.unique(e, axis=0)
+
+
+def edge_stretch(rest: npt.NDArray[Any], out: npt.NDArray[Any], e: npt.NDArray[Any]) -> float:
+    """Largest edge length over its rest length."""
+    l0 = np.linalg.norm(rest[e[:, 0]] - rest[e[:, 1]], axis=1)
+    l1 = np.linalg.norm(out[e[:, 0]] - out[e[:, 1]], axis=1)
+    ok = l0 > 0
+    return float(np.max(l1[ok] / l0[ok]))
+
+
+def volume_ratio(mesh: TriMesh, out: npt.NDArray[Any]) -> float:
+    return mesh.with_vertices(np.ascontiguousarray(out)).signed_volume() / mesh.signed_volume()
+
+
+def cylinder_figures(d: Deformer, mesh: TriMesh, skel: Skeleton) -> dict[str, float]:
+    """The quality figures of one deformer on the cylinder (see the module docs)."""
+    rest = mesh.vertices.astype(np.float64)
+    e = edges(mesh)
+    rest_j = skel.rest_positions()
+    d0 = _polyline_distance(rest, rest_j)
+    far = d0 > 0.5 * R
+    n_ring = (ALONG + 1) * AROUND
+    rings = np.arange(n_ring).reshape(ALONG + 1, AROUND)
+    fig: dict[str, float] = {}
+    stretch = 1.0
+    for deg in (45, 90, 135):
+        pose = chain_pose(bend_deg=deg)
+        out = d.deform(pose).astype(np.float64)
+        pj, _ = skel.fk(pose)
+        fig[f"bend {deg}° volume"] = volume_ratio(mesh, out)
+        fig[f"bend {deg}° bulge"] = float(np.max(_polyline_distance(out[far], pj) / d0[far]))
+        fig[f"bend {deg}° edge stretch"] = s = edge_stretch(rest, out, e)
+        stretch = max(stretch, s)
+    for deg in (90, 180):
+        pose = chain_pose(twist_deg=deg)
+        out = d.deform(pose).astype(np.float64)
+        pj, _ = skel.fk(pose)
+        fig[f"twist {deg}° volume"] = volume_ratio(mesh, out)
+        joint_rings = np.concatenate([rings[ALONG // 2], rings[ALONG]])
+        fig[f"twist {deg}° joint-ring radius"] = float(
+            np.min(_polyline_distance(out[joint_rings], pj)) / R
+        )
+        # cross-section areas of every ring
+        areas = []
+        for k in range(ALONG + 1):
+            p0, p1 = rest[rings[k]], out[rings[k]]
+            a0 = np.linalg.norm(np.cross(p0 - p0.mean(0), np.roll(p0, -1, 0) - p0.mean(0)).sum(0))
+            a1 = np.linalg.norm(np.cross(p1 - p1.mean(0), np.roll(p1, -1, 0) - p1.mean(0)).sum(0))
+            areas.append(a1 / a0)
+        fig[f"twist {deg}° smallest cross-section"] = float(min(areas))
+        # twist linearity on segment 1 → 2: turn of ring vertex 0 about +y
+        ks = np.arange(ALONG // 2, ALONG + 1)
+        p = out[rings[ks, 0]]
+        ang = np.unwrap(np.arctan2(-p[:, 2], p[:, 0]))
+        y = 2.0 * ks / ALONG
+        want = np.radians(deg) * (y - 1.0)
+        fig[f"twist {deg}° linearity error (°)"] = float(np.degrees(np.max(np.abs(ang - want))))
+        fig[f"twist {deg}° edge stretch"] = s = edge_stretch(rest, out, e)
+        stretch = max(stretch, s)
+    fig["largest edge stretch"] = stretch
+    return fig
+
+
+def cylinder_deformers(mesh: TriMesh, skel: Skeleton) -> dict[str, Deformer]:
+    b = SkeletonBinding.bind(mesh, skel)
+    return {
+        "joint-plane": b,
+        "LBS": LinearBlendSkinning.from_binding(b),
+        "DQS": DualQuaternionSkinning.from_binding(b),
+    }
+
+
+def _table(title: str, figs: dict[str, dict[str, float]]) -> str:
+    names = list(figs)
+    keys = list(next(iter(figs.values())))
+    lines = [f"### {title}", "", "| figure | " + " | ".join(names) + " |"]
+    lines.append("|---|" + "---:|" * len(names))
+    for k in keys:
+        cells = []
+        for n in names:
+            v = figs[n][k]
+            cells.append(f"{v:.3f}" if abs(v) < 1e4 else f"{v:.3g}")
+        lines.append(f"| {k} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+ARM = re.compile(r"^(upperarm|lowerarm|wrist|hand|finger|metacarpal|thumb)")
+TORSO = re.compile(r"^(root|spine|pelvis|breast)")
+
+
+def makehuman(data: Path) -> tuple[TriMesh, Skeleton, Any, Any]:
+    """The MakeHuman body: (control mesh, skeleton, mhw joints, mhw weights)."""
+    from layeranim_rs.io import load_mesh, mhskel, mhw
+
+    mh = data / "makehuman"
+    base = load_mesh(mh / "base.obj")
+    n = base.n_vertices
+    tagged = TriMesh(
+        base.vertices,
+        base.faces,
+        face_groups=base.face_groups,
+        group_names=base.group_names,
+        attributes={"vid": np.arange(n, dtype=np.float32)},
+    )
+    body_t = tagged.select_group("body")
+    vid = body_t.attributes["vid"].astype(np.int64)
+    vmap = np.full(n, -1, dtype=np.int64)
+    vmap[vid] = np.arange(len(vid))
+    body = TriMesh(body_t.vertices, body_t.faces)
+    skel = mhskel.load(mh / "default.mhskel", vertices=base.vertices.astype(np.float64))
+    joints, weights = mhw.load(mh / "default_weights.mhw", skel, body.n_vertices, vmap)
+    return body, skel, joints, weights
+
+
+def walk(data: Path, skel: Skeleton) -> Any:
+    """The CMU walk 02_01 retargeted to ``skel``."""
+    from layeranim_rs.motion import load_motion
+    from layeranim_rs.retarget import retarget
+
+    return retarget(load_motion(data / "mocap_bvh" / "cmu" / "02_01.bvh"), skel)
+
+
+def body_figures(data: Path, frames: int | None = None) -> dict[str, dict[str, float]]:
+    """Figures over the walk for each deformer on the MakeHuman body."""
+    body, skel, joints, weights = makehuman(data)
+    motion = walk(data, skel)
+    t0 = time.perf_counter()
+    b = SkeletonBinding.bind(body, skel)
+    bind_s = time.perf_counter() - t0
+    ds: dict[str, Deformer] = {
+        "joint-plane": b,
+        "LBS": LinearBlendSkinning(body, skel, joints, weights),
+        "DQS": DualQuaternionSkinning(body, skel, joints, weights),
+    }
+    names = skel.names
+    dominant = joints[np.arange(len(joints)), np.argmax(weights, axis=1)]
+    torso = np.array([bool(TORSO.match(names[j])) for j in dominant])
+    parents = skel.parents
+    seg = b.segments
+    arm_seg = np.array([bool(ARM.match(names[parents[s]])) for s in seg])
+    rest = body.vertices.astype(np.float64)
+    e = edges(body)
+    nf = motion.frames if frames is None else min(frames, motion.frames)
+    out_buf = np.empty((body.n_vertices, 3), dtype=np.float32)
+    res: dict[str, dict[str, float]] = {}
+    for name, d in ds.items():
+        nan = 0
+        stretch = 1.0
+        vols = []
+        t = time.perf_counter()
+        for f in range(nf):
+            d.deform_into(motion.pose(f), out_buf)
+            if not np.isfinite(out_buf).all():
+                nan += 1
+                continue
+            stretch = max(stretch, edge_stretch(rest, out_buf.astype(np.float64), e))
+            vols.append(volume_ratio(body, out_buf))
+        dt = time.perf_counter() - t
+        res[name] = {
+            "frames": nf,
+            "frames with NaN": nan,
+            "largest edge stretch": stretch,
+            "smallest volume": min(vols) if vols else float("nan"),
+            "largest volume": max(vols) if vols else float("nan"),
+            "ms per frame (Python loop, incl. checks)": 1e3 * dt / max(nf, 1),
+        }
+    rep = b.report
+    res["joint-plane"]["torso vertices on an arm segment"] = float(np.sum(torso & arm_seg))
+    res["joint-plane"]["clamped (fallback) vertices"] = rep["clamped"]
+    res["joint-plane"]["occluded (fallback) vertices"] = rep["occluded"]
+    res["joint-plane"]["bind time (s)"] = bind_s
+    for k in ("LBS", "DQS"):
+        res[k]["torso vertices on an arm segment"] = float("nan")
+        res[k]["clamped (fallback) vertices"] = float("nan")
+        res[k]["occluded (fallback) vertices"] = float("nan")
+        res[k]["bind time (s)"] = float("nan")
+    return res
+
+
+def main(argv: list[str] | None = None) -> None:
+    argv = sys.argv[1:] if argv is None else argv
+    mesh, skel = cylinder()
+    figs = {n: cylinder_figures(d, mesh, skel) for n, d in cylinder_deformers(mesh, skel).items()}
+    print(
+        _table(
+            f"Cylinder r = {R} around a two-segment chain ({mesh.n_vertices} vertices, "
+            f"{mesh.n_faces} triangles)",
+            figs,
+        )
+    )
+    print()
+    data = Path(argv[0]) if argv else Path(__file__).resolve().parents[3] / ".." / "shared" / "data"
+    need = [
+        data / "makehuman" / "base.obj",
+        data / "makehuman" / "default.mhskel",
+        data / "makehuman" / "default_weights.mhw",
+        data / "mocap_bvh" / "cmu" / "02_01.bvh",
+    ]
+    missing = [str(p) for p in need if not p.exists()]
+    if missing:
+        print(f"MakeHuman body: skipped — data not found: {', '.join(missing)}")
+        return
+    print(_table("MakeHuman body (group body) driven by the CMU walk 02_01", body_figures(data)))
+
+
+if __name__ == "__main__":
+    main()
