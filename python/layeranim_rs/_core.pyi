@@ -101,6 +101,7 @@ def obj_load(path: str | PathLike[str]) -> tuple[TriMesh, list[str]]: ...
 def obj_dumps(
     mesh: TriMesh, mtl_name: str | None = None, texture: str | None = None
 ) -> tuple[str, str | None]: ...
+
 _F64 = npt.NDArray[np.float64]
 
 @final

@@ -40,5 +40,7 @@ def save_segment_ply(
             f"control has {control.n_vertices} vertices but the binding {binding.n_vertices}; "
             "pass the mesh that was bound"
         )
-    coloured = TriMesh(control.vertices, control.faces, attributes={"color": segment_colours(binding)})
+    coloured = TriMesh(
+        control.vertices, control.faces, attributes={"color": segment_colours(binding)}
+    )
     ply.save(coloured, path, encoding=encoding)

@@ -17,6 +17,7 @@ the joint-plane (point-to-line) deformer, linear-blend and dual-quaternion skinn
 
 from __future__ import annotations
 
+import itertools
 import re
 import sys
 import time
@@ -62,7 +63,9 @@ def cylinder(
     faces.append(np.stack([np.full(around, c0), (jj + 1) % around, jj], 1))
     faces.append(np.stack([np.full(around, c1), top + jj, top + (jj + 1) % around], 1))
     mesh = TriMesh(v.astype(np.float32), np.concatenate(faces).astype(np.uint32))
-    skel = Skeleton(["root", "mid", "end"], [-1, 0, 1], np.array([[0, 0, 0], [0, 1, 0], [0, 1, 0.0]]))
+    skel = Skeleton(
+        ["root", "mid", "end"], [-1, 0, 1], np.array([[0, 0, 0], [0, 1, 0], [0, 1, 0.0]])
+    )
     return mesh, skel
 
 
@@ -80,7 +83,7 @@ def chain_pose(bend_deg: float = 0.0, twist_deg: float = 0.0) -> Pose:
 
 def _polyline_distance(p: npt.NDArray[Any], joints: npt.NDArray[Any]) -> npt.NDArray[Any]:
     best = np.full(len(p), np.inf)
-    for a, b in zip(joints[:-1], joints[1:], strict=True):
+    for a, b in itertools.pairwise(joints):
         d = b - a
         lam = np.clip((p - a) @ d / (d @ d), 0, 1)
         best = np.minimum(best, np.linalg.norm(p - a - lam[:, None] * d, axis=1))
@@ -180,6 +183,24 @@ def _table(title: str, figs: dict[str, dict[str, float]]) -> str:
 
 ARM = re.compile(r"^(upperarm|lowerarm|wrist|hand|finger|metacarpal|thumb)")
 TORSO = re.compile(r"^(root|spine|pelvis|breast)")
+SHOULDER = re.compile(r"^(shoulder|upperarm|lowerarm|wrist|hand|finger|metacarpal|thumb)")
+
+
+def torso_vertices(skel: Skeleton, joints: Any, weights: Any) -> npt.NDArray[np.bool_]:
+    """Torso vertices by the artist's weights: the heaviest bone is a torso bone and
+    less than 15% of the weight is on shoulder or arm bones (the armpit region shared
+    with the arm is not counted as torso)."""
+    names = skel.names
+    dominant = joints[np.arange(len(joints)), np.argmax(weights, axis=1)]
+    on_arm = np.array([bool(SHOULDER.match(n)) for n in names])[joints]
+    arm_w = np.where(on_arm, weights, 0).sum(1) / np.maximum(weights.sum(1), 1e-300)
+    return np.array([bool(TORSO.match(names[j])) for j in dominant]) & (arm_w < 0.15)
+
+
+def arm_attached(skel: Skeleton, b: SkeletonBinding) -> npt.NDArray[np.bool_]:
+    """Vertices attached to an arm segment (its parent joint is an arm bone)."""
+    names, parents = skel.names, skel.parents
+    return np.array([bool(ARM.match(names[parents[s]])) for s in b.segments])
 
 
 def makehuman(data: Path) -> tuple[TriMesh, Skeleton, Any, Any]:
@@ -226,12 +247,8 @@ def body_figures(data: Path, frames: int | None = None) -> dict[str, dict[str, f
         "LBS": LinearBlendSkinning(body, skel, joints, weights),
         "DQS": DualQuaternionSkinning(body, skel, joints, weights),
     }
-    names = skel.names
-    dominant = joints[np.arange(len(joints)), np.argmax(weights, axis=1)]
-    torso = np.array([bool(TORSO.match(names[j])) for j in dominant])
-    parents = skel.parents
-    seg = b.segments
-    arm_seg = np.array([bool(ARM.match(names[parents[s]])) for s in seg])
+    torso = torso_vertices(skel, joints, weights)
+    arm_seg = arm_attached(skel, b)
     rest = body.vertices.astype(np.float64)
     e = edges(body)
     nf = motion.frames if frames is None else min(frames, motion.frames)

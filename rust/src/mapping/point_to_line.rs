@@ -8,11 +8,15 @@
 //! A vertex `P` is *bracketed* by segment `p → c` when it lies on the child side of
 //! the proximal plane (joint `p`, branch `c`) and on the parent side of every distal
 //! plane (joint `c`: one per child branch, or its end-effector plane). Among the
-//! bracketing segments the nearest (distance to the segment) that is *visible* from
-//! `P` wins — the straight line from `P` to its nearest point on the segment must not
-//! cross the control surface (beyond the paper: this keeps torso vertices off an arm
-//! bone that happens to be close, with no manual constraint planes). A vertex bracketed
-//! by none is attached to the nearest segment with `α` clamped; both fallbacks are
+//! bracketing segments the nearest (distance to the segment) that is *visible* from `P`
+//! wins — the straight line from `P` to its nearest point on the segment must not cross
+//! the control surface (beyond the paper: this keeps the torso off a thin arm hanging
+//! beside it without manual constraint planes). Segments with both joints outside the
+//! mesh (face bones of a game rig, a tongue in an open mouth) are never attached
+//! ([`BindReport::outside_segments`]). A vertex bracketed by no visible segment within
+//! twice the distance of the nearest visible one is attached to that nearest visible
+//! segment with `α` clamped (a finger tip beyond its end joint stays on the finger);
+//! from which none is visible, to the nearest (bracketing if any); both fallbacks are
 //! counted in [`BindReport`]. User [`Constraint`] planes forbid segments on one side.
 //! Zero-length segments (e.g. CMU `LHipJoint`) are never attached (reported).
 //!
@@ -115,6 +119,8 @@ pub struct BindReport {
     pub skipped_segments: Vec<usize>,
     /// joints that are not inside the control mesh (ray-parity test)
     pub joints_outside: Vec<usize>,
+    /// segments (child joint indices) with both joints outside the mesh: never attached
+    pub outside_segments: Vec<usize>,
     /// #J: number of vertices attached to the segment ending at each joint (0 for the root)
     pub per_segment: Vec<usize>,
 }
@@ -304,6 +310,19 @@ impl SkeletonBinding {
                      inside the closed surface); fit the skeleton into the model first"
                 )));
             }
+            let outside = |j: usize| report.joints_outside.binary_search(&j).is_ok();
+            let before: Vec<usize> = segments.iter().map(|s| s.child).collect();
+            segments.retain(|s| !(outside(s.parent) && outside(s.child)));
+            report.outside_segments = before
+                .into_iter()
+                .filter(|c| !segments.iter().any(|s| s.child == *c))
+                .collect();
+            if segments.is_empty() {
+                return Err(Error::invalid(format!(
+                    "every segment of the skeleton lies outside the control mesh ({nj} \
+                     joints); fit the skeleton into the model first"
+                )));
+            }
         }
 
         #[derive(Default)]
@@ -348,32 +367,59 @@ impl SkeletonBinding {
                     cands.push((false, d, k));
                 }
             }
-            // nearest first; bracketing before clamped
-            cands.sort_by(|a, b| b.0.cmp(&a.0).then(a.1.total_cmp(&b.1)).then(a.2.cmp(&b.2)));
+            cands.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.2.cmp(&b.2)));
+            // visible: the straight line from P to its nearest point on the segment stays
+            // inside (crosses no part of the surface)
             let visible = |k: usize| -> bool {
                 let Some(tree) = &tree else { return true };
                 let seg = &segments[k];
-                let (d, foot) = segment_distance(p, seg.a, seg.s, seg.len);
-                if d <= 1e-6 * size {
-                    return true;
-                }
-                // tilt zero direction components a hair: the tree's slab test takes
-                // 0·∞ for a ray lying in a box face
-                let mut dir = foot - p;
-                let tiny = 1e-9 * d;
-                for c in [&mut dir.x, &mut dir.y, &mut dir.z] {
-                    if c.abs() < tiny {
-                        *c = tiny;
+                let (_, foot) = segment_distance(p, seg.a, seg.s, seg.len);
+                [foot].iter().all(|&q| {
+                    let d = (q - p).length();
+                    if d <= 1e-6 * size {
+                        return true;
+                    }
+                    // tilt zero direction components a hair: the tree's slab test takes
+                    // 0·∞ for a ray lying in a box face
+                    let mut dir = q - p;
+                    let tiny = 1e-9 * d;
+                    for c in [&mut dir.x, &mut dir.y, &mut dir.z] {
+                        if c.abs() < tiny {
+                            *c = tiny;
+                        }
+                    }
+                    tree.ray(p + 1e-3 * dir, dir, 1.0 - 2e-3).is_none()
+                })
+            };
+            // the nearest visible bracketing segment unless it is more than twice as far
+            // as the nearest visible one (then that one, α clamped); none visible: the
+            // nearest bracketing (else nearest) segment, counted as occluded
+            let mut nearest_visible: Option<(bool, f64, usize)> = None;
+            let mut pick = None;
+            for &c in &cands {
+                if let Some(nv) = nearest_visible {
+                    if c.1 > 2.0 * nv.1 + eps {
+                        break;
                     }
                 }
-                let o = p + 1e-3 * dir;
-                tree.ray(o, dir, 1.0 - 2e-3).is_none()
-            };
-            // a visible bracketing segment, else a visible one with α clamped, else the
-            // nearest bracketing one (occluded), else the nearest
-            let (chosen, bracketed, occluded) = match cands.iter().find(|c| visible(c.2)) {
-                Some(c) => (c.2, c.0, false),
-                None => (cands[0].2, cands[0].0, true),
+                if !visible(c.2) {
+                    continue;
+                }
+                if nearest_visible.is_none() {
+                    nearest_visible = Some(c);
+                }
+                if c.0 {
+                    pick = Some(c);
+                    break;
+                }
+            }
+            let (chosen, bracketed, occluded) = match (pick, nearest_visible) {
+                (Some(c), _) => (c.2, true, false),
+                (None, Some(c)) => (c.2, false, false),
+                (None, None) => {
+                    let c = cands.iter().find(|c| c.0).unwrap_or(&cands[0]);
+                    (c.2, c.0, true)
+                }
             };
             out.occluded = occluded;
             out.bracketed = bracketed;

@@ -168,6 +168,7 @@ impl PySkeletonBinding {
         d.set_item("branch_blended", r.branch_blended)?;
         d.set_item("skipped_segments", r.skipped_segments.clone())?;
         d.set_item("joints_outside", r.joints_outside.clone())?;
+        d.set_item("outside_segments", r.outside_segments.clone())?;
         d.set_item("per_segment", r.per_segment.clone())?;
         Ok(d)
     }
