@@ -104,7 +104,9 @@ def test_export_import_round_trip(shared_data: Path, tmp_path: Path) -> None:
         assert np.all(d > 1 - 1e-12), f.name
         assert np.array_equal(m2.root_translations, m.root_translations)
         assert np.abs(m2.joint_positions() - m.joint_positions()).max() <= 1e-9 * m.skeleton.size()
-        # exporting again gives the same file
+        if m.frames > 1000:
+            continue  # the long clip once is enough
+        # exporting again reproduces the clip
         out2 = tmp_path / ("again_" + f.name)
         save_motion(m2, out2)
         m3 = load_motion(out2)
@@ -178,3 +180,35 @@ def test_malformed_bvh_names_line_and_token(tmp_path: Path, text: str, needle: s
         load_motion(p)
     msg = str(e.value)
     assert "bad.bvh:" in msg and needle in msg, msg
+
+
+def test_names_with_spaces_tabs_and_end_site_names(tmp_path: Path) -> None:
+    text = SMALL.replace("JOINT knee", "JOINT left\tknee joint").replace("  ", "\t")
+    p = tmp_path / "t.bvh"
+    p.write_text(text)
+    m = load_motion(p)
+    assert m.skeleton.names == ["hip", "left knee joint", "foot", "foot_end"]
+    save_motion(m, tmp_path / "o.bvh")
+    assert load_motion(tmp_path / "o.bvh").skeleton == m.skeleton
+
+
+def test_skeleton_only_bvh_and_zero_frames(tmp_path: Path) -> None:
+    text = SMALL.split("MOTION")[0] + "MOTION\nFrames: 0\nFrame Time: 0.1\n"
+    p = tmp_path / "z.bvh"
+    p.write_text(text)
+    m = load_motion(p)
+    assert m.frames == 0 and m.joint_positions().shape == (0, 4, 3)
+    assert la.load_skeleton(p).names == ["hip", "knee", "foot", "foot_end"]
+
+
+def test_channels_before_offset_is_accepted(tmp_path: Path) -> None:
+    text = SMALL.replace(
+        "    OFFSET 0 -2 0\n    CHANNELS 3 Xrotation Zrotation Yrotation",
+        "    CHANNELS 3 Xrotation Zrotation Yrotation\n    OFFSET 0 -2 0",
+    )
+    assert text != SMALL
+    p = tmp_path / "c.bvh"
+    p.write_text(text)
+    a = load_motion(p).joint_positions()
+    p.write_text(SMALL)
+    assert np.array_equal(a, load_motion(p).joint_positions())

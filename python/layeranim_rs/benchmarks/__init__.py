@@ -1,1 +1,2 @@
-"""Benchmarks printing Markdown tables (``python -m layeranim_rs.benchmarks.<name>``)."""
+"""Benchmarks run by ``python -m layeranim_rs.bench``: one module per topic, each with
+a ``main()`` that prints a Markdown table."""

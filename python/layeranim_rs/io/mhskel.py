@@ -25,17 +25,7 @@ from layeranim_rs.io.jsonutil import fail, load_json
 def _mesh_vertices(path: Path) -> np.ndarray:
     from layeranim_rs.io import load_mesh
 
-    try:
-        return np.asarray(load_mesh(path).vertices, dtype=np.float64)
-    except (ValueError, ImportError):
-        # The OBJ reader is the Rust core's (tobj); until it is registered, read only the
-        # `v` records (positions), which is all a skeleton needs.
-        rows = []
-        with open(path, encoding="utf-8", errors="replace") as f:
-            for line in f:
-                if line.startswith("v "):
-                    rows.append(line.split()[1:4])
-        return np.array(rows, dtype=np.float64)
+    return np.asarray(load_mesh(path).vertices, dtype=np.float64)
 
 
 def load(

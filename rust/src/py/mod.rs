@@ -35,6 +35,7 @@ mod _core {
         m.add("__version__", env!("CARGO_PKG_VERSION"))?;
         m.add_function(wrap_pyfunction!(super::mesh::triangulate_range_grid, m)?)?;
         m.add_function(wrap_pyfunction!(super::implicit::sample_capsules, m)?)?;
+        m.add_function(wrap_pyfunction!(super::implicit::polygonise, m)?)?;
         m.add_function(wrap_pyfunction!(super::io::obj_load, m)?)?;
         m.add_function(wrap_pyfunction!(super::io::obj_dumps, m)?)?;
         m.add_function(wrap_pyfunction!(super::skeleton::euler_to_quat, m)?)?;
