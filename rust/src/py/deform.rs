@@ -315,10 +315,10 @@ fn weights_from(
     SkinWeights::from_rows(s.len(), s.root(), jshape[1], &j, &w).map_err(super::errors::to_py)
 }
 
-fn weights_to_py<'py>(
-    py: Python<'py>,
-    w: &SkinWeights,
-) -> PyResult<(Bound<'py, PyArray2<u32>>, Bound<'py, PyArray2<f64>>)> {
+/// `(joints (n, k) uint32, weights (n, k) float64)`.
+type WeightArrays<'py> = (Bound<'py, PyArray2<u32>>, Bound<'py, PyArray2<f64>>);
+
+fn weights_to_py<'py>(py: Python<'py>, w: &SkinWeights) -> PyResult<WeightArrays<'py>> {
     let (k, j, ww) = w.to_rows();
     let n = w.len();
     Ok((
@@ -394,10 +394,7 @@ macro_rules! skinning_class {
 
             /// The weights as `(joints (n, k) uint32, weights (n, k) float64)`.
             #[getter]
-            fn weights<'py>(
-                &self,
-                py: Python<'py>,
-            ) -> PyResult<(Bound<'py, PyArray2<u32>>, Bound<'py, PyArray2<f64>>)> {
+            fn weights<'py>(&self, py: Python<'py>) -> PyResult<WeightArrays<'py>> {
                 weights_to_py(py, self.inner.weights())
             }
 
