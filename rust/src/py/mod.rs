@@ -3,6 +3,7 @@
 //! release the GIL → call the core → move the result into numpy).
 
 mod arrays;
+mod deform;
 mod detach;
 mod errors;
 mod implicit;
@@ -19,6 +20,8 @@ use pyo3::prelude::*;
 /// `layeranim_rs._core`: the compiled core of layeranim.
 #[pymodule]
 mod _core {
+    #[pymodule_export]
+    use super::deform::{PyDualQuaternionSkinning, PyLinearBlendSkinning, PySkeletonBinding};
     #[pymodule_export]
     use super::errors::{FormatError, InvalidInputError, LayeranimError};
     #[pymodule_export]

@@ -1,0 +1,806 @@
+//! Based on: SPEC §6 (paper §4.2, eqs. 5–6): point-to-line mapping of the control
+//! model onto the skeleton — every control vertex is attached to one segment, between
+//! that segment's two joint planes, with per-vertex parameters that reproduce it
+//! exactly at rest.
+//!
+//! # Attachment
+//!
+//! A vertex `P` is *bracketed* by segment `p → c` when it lies on the child side of
+//! the proximal plane (joint `p`, branch `c`) and on the parent side of every distal
+//! plane (joint `c`: one per child branch, or its end-effector plane). Among the
+//! bracketing segments the nearest (distance to the segment) that is *visible* from `P`
+//! wins — the straight line from `P` to its nearest point on the segment must not cross
+//! the control surface (beyond the paper: this keeps the torso off a thin arm hanging
+//! beside it without manual constraint planes). Segments with both joints outside the
+//! mesh (face bones of a game rig, a tongue in an open mouth) are never attached
+//! ([`BindReport::outside_segments`]). A vertex bracketed by no visible segment within
+//! twice the distance of the nearest visible one is attached to that nearest visible
+//! segment with `α` clamped (a finger tip beyond its end joint stays on the finger);
+//! from which none is visible, to the nearest (bracketing if any); both fallbacks are
+//! counted in [`BindReport`]. User [`Constraint`] planes forbid segments on one side.
+//! Zero-length segments (e.g. CMU `LHipJoint`) are never attached (reported).
+//!
+//! # Parameters (one [`Term`] per distal plane)
+//!
+//! With `s = normalize(J_c − J_p)` and planes `k ∈ {i = proximal, j = distal}`: the line
+//! `P + t s` meets plane `k` at `t_k = y_k·(J_k − P)/(y_k·s)`; `α = t_j/(t_j − t_i)`;
+//! `r_k = P + t_k s − J_k` stored in frame coordinates `(r·x_k, r·y_k, r·z_k)` (the `y`
+//! part is zero for a plane point; clamped and oblique fallbacks put the residual there
+//! so that `P = α(J_i + r_i) + (1 − α)(J_j + r_j)` holds exactly at rest in every case).
+//! The radii `ρ_k = |r_k|` and angles `θ_k` of SPEC §6 are the polar form of the
+//! `(x, z)` coordinates. Also stored: the rest distance `d0` to the segment and the rest
+//! *plane distance factor* `f_k` used by the seamless thinning correction of
+//! [`crate::deform`] (§7).
+//!
+//! **Branching joints** (a distal joint with several children, e.g. the chest with
+//! neck and clavicles): one term per distal plane, blended with fixed weights
+//! `w_g ∝ Π_{h≠g} side_h²` from the rest signed distances to those planes — a vertex on
+//! plane `g` has `w_g = 1`, so it lands where the vertex of the next segment lands, and
+//! the weights vary continuously in between.
+
+use rayon::prelude::*;
+
+use crate::error::{Error, Result};
+use crate::math::{dv, DVec3};
+use crate::mesh::TriMesh;
+use crate::skeleton::{rest_world, skeleton_size, Frame, JointPlanes, Skeleton};
+use crate::spatial::AabbTree;
+
+/// A user constraint plane: vertices on its positive side (`normal·(P − point) > 0`)
+/// may not attach to the `forbidden` segments (the paper's manual shoulder planes).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Constraint {
+    /// a point of the plane
+    pub point: [f64; 3],
+    /// the plane normal (need not be unit; must be non-zero)
+    pub normal: [f64; 3],
+    /// forbidden segments, each named by its child joint index
+    pub forbidden: Vec<usize>,
+}
+
+/// One (segment, distal plane) combination: the frames a [`Term`] interpolates between.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pair {
+    /// the segment's child joint `c`
+    pub segment: usize,
+    /// the segment's parent joint `p`
+    pub parent: usize,
+    /// proximal frame index (joint `p`, branch `c`) into [`JointPlanes::keys`]
+    pub prox: usize,
+    /// distal frame index (joint `c`, one of its branches or its end frame)
+    pub dist: usize,
+    /// rest twist angle (radians) from the proximal to the distal frame about the segment
+    pub twist0: f64,
+}
+
+/// The per-vertex parameters for one distal plane of the attached segment.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Term {
+    /// index into [`SkeletonBinding::pairs`]
+    pub pair: u32,
+    /// blend weight of this term (the terms of a vertex sum to 1)
+    pub weight: f64,
+    /// `α`: 1 on the proximal plane, 0 on the distal plane
+    pub alpha: f64,
+    /// `r_i` in the proximal frame: `(r·x, r·y, r·z)`; `(ρ_i cos θ_i, ·, ρ_i sin θ_i)`
+    pub prox: [f64; 3],
+    /// `r_j` in the distal frame
+    pub dist: [f64; 3],
+    /// rest plane distance factor at the proximal plane (see [`plane_factor`])
+    pub f_prox: f64,
+    /// rest plane distance factor at the distal plane
+    pub f_dist: f64,
+    /// rest Euclidean distance from the vertex to its segment
+    pub d0: f64,
+}
+
+/// What binding found (every fallback counted).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct BindReport {
+    /// number of control vertices
+    pub vertices: usize,
+    /// vertices bracketed by the planes of the segment they are attached to
+    pub bracketed: usize,
+    /// vertices bracketed by no allowed segment: nearest segment, `α` clamped
+    pub clamped: usize,
+    /// vertices from which no allowed segment is visible (its nearest point hidden
+    /// behind the surface): the nearest (bracketing if any) was taken anyway
+    pub occluded: usize,
+    /// vertices for which a constraint plane forbade at least one segment
+    pub constrained: usize,
+    /// vertices for which the constraints forbade every segment (constraints ignored)
+    pub unconstrained: usize,
+    /// terms whose plane was nearly parallel to the segment (mapped by the foot
+    /// parameter instead of the plane intersection; still exact at rest)
+    pub oblique: usize,
+    /// vertices blended over several distal planes (branching joints)
+    pub branch_blended: usize,
+    /// zero-length segments (child joint indices): never attached
+    pub skipped_segments: Vec<usize>,
+    /// joints that are not inside the control mesh (ray-parity test)
+    pub joints_outside: Vec<usize>,
+    /// segments (child joint indices) with both joints outside the mesh: never attached
+    pub outside_segments: Vec<usize>,
+    /// #J: number of vertices attached to the segment ending at each joint (0 for the root)
+    pub per_segment: Vec<usize>,
+}
+
+/// The point-to-line binding of a control model to a skeleton (SPEC §6).
+/// Build with [`SkeletonBinding::bind`]; deform with [`crate::deform`].
+#[derive(Debug, Clone)]
+pub struct SkeletonBinding {
+    pub(crate) skeleton: Skeleton,
+    pub(crate) planes: JointPlanes,
+    pub(crate) rest: Vec<[f32; 3]>,
+    pub(crate) pairs: Vec<Pair>,
+    pub(crate) offsets: Vec<u32>,
+    pub(crate) terms: Vec<Term>,
+    pub(crate) segment: Vec<u32>,
+    pub(crate) report: BindReport,
+    pub(crate) size: f64,
+}
+
+/// Plane distance factor `f(c)`: the distance from a point `J + ρ u` of a joint plane to
+/// the two segments meeting at the joint is `ρ f(c)`, with `c = u·a` the cosine between
+/// the in-plane direction and either segment direction (equal for a bisecting plane):
+/// `f = 1` when `c ≤ 0` (the point is behind both segments, nearest to the joint),
+/// else `sqrt(1 − c²)`.
+#[inline]
+pub fn plane_factor(c: f64) -> f64 {
+    if c <= 0.0 {
+        1.0
+    } else {
+        (1.0 - c * c).max(0.0).sqrt()
+    }
+}
+
+#[inline]
+pub(crate) fn v3(a: [f64; 3]) -> DVec3 {
+    DVec3::new(a[0], a[1], a[2])
+}
+
+/// Twist angle (radians, in `(−π, π]`) that turns frame `a`'s in-plane axes onto frame
+/// `b`'s about the unit axis `s` (least-squares over `x` and `z`).
+pub(crate) fn twist_angle(a: &Frame, b: &Frame, s: DVec3) -> f64 {
+    let mut num = 0.0;
+    let mut den = 0.0;
+    for (u, v) in [(a.x, b.x), (a.z, b.z)] {
+        let (u, v) = (v3(u), v3(v));
+        num += u.cross(v).dot(s);
+        den += u.dot(v) - u.dot(s) * v.dot(s);
+    }
+    num.atan2(den)
+}
+
+/// Distance from `p` to the segment `a + λ s`, `λ ∈ [0, len]` (`s` unit).
+#[inline]
+fn segment_distance(p: DVec3, a: DVec3, s: DVec3, len: f64) -> (f64, DVec3) {
+    let l = (p - a).dot(s).clamp(0.0, len);
+    let foot = a + l * s;
+    ((p - foot).length(), foot)
+}
+
+struct Segment {
+    child: usize,
+    parent: usize,
+    prox: usize,
+    dist: std::ops::Range<usize>,
+    a: DVec3,
+    s: DVec3,
+    len: f64,
+}
+
+impl SkeletonBinding {
+    /// Bind the control mesh `control` (#V vertices) to `skeleton` at its rest pose.
+    ///
+    /// Errors: an empty mesh; a skeleton without a segment of non-zero length; a
+    /// skeleton of which no joint lies inside the mesh; a constraint with a zero or
+    /// non-finite normal or a forbidden index that is not a segment (names the row).
+    pub fn bind(
+        control: &TriMesh,
+        skeleton: &Skeleton,
+        constraints: &[Constraint],
+    ) -> Result<SkeletonBinding> {
+        let verts = control.vertices();
+        if verts.is_empty() {
+            return Err(Error::Empty {
+                what: "control mesh (no vertices)".into(),
+            });
+        }
+        let nj = skeleton.len();
+        for (i, c) in constraints.iter().enumerate() {
+            let n = v3(c.normal);
+            if !(v3(c.point).is_finite() && n.is_finite()) || n.length() == 0.0 {
+                return Err(Error::invalid(format!(
+                    "constraints[{i}]: point {:?} and normal {:?} must be finite and the \
+                     normal non-zero",
+                    c.point, c.normal
+                )));
+            }
+            for &f in &c.forbidden {
+                if f >= nj || skeleton.parent(f).is_none() {
+                    return Err(Error::invalid(format!(
+                        "constraints[{i}]: forbidden segment {f} is not a segment; name a \
+                         segment by its child joint (0..{nj}, not the root {})",
+                        skeleton.root()
+                    )));
+                }
+            }
+        }
+        let planes = JointPlanes::new(skeleton);
+        let world = rest_world(skeleton);
+        let size = skeleton_size(skeleton).max(control.diagonal());
+        let eps = 1e-9 * size.max(f64::MIN_POSITIVE);
+        let mut report = BindReport {
+            vertices: verts.len(),
+            per_segment: vec![0; nj],
+            ..Default::default()
+        };
+        let mut segments = Vec::new();
+        for (p, c) in skeleton.segments() {
+            let a = v3(world.positions[p]);
+            let d = v3(world.positions[c]) - a;
+            let len = d.length();
+            if len <= eps {
+                report.skipped_segments.push(c);
+                continue;
+            }
+            let Some((prox, dist)) = planes.segment_frames(c) else {
+                continue;
+            };
+            segments.push(Segment {
+                child: c,
+                parent: p,
+                prox,
+                dist,
+                a,
+                s: d / len,
+                len,
+            });
+        }
+        if segments.is_empty() {
+            return Err(Error::invalid(format!(
+                "skeleton has no segment of non-zero length ({nj} joints, all at the same \
+                 place): nothing to attach the control model to"
+            )));
+        }
+        // Pairs: every segment × distal frame, in segment order.
+        let rest = planes.rest();
+        let mut pairs = Vec::new();
+        let mut first_pair = vec![0usize; nj];
+        for seg in &segments {
+            first_pair[seg.child] = pairs.len();
+            for kd in seg.dist.clone() {
+                pairs.push(Pair {
+                    segment: seg.child,
+                    parent: seg.parent,
+                    prox: seg.prox,
+                    dist: kd,
+                    twist0: twist_angle(&rest.frames[seg.prox], &rest.frames[kd], seg.s),
+                });
+            }
+        }
+        let tree = if control.faces().is_empty() {
+            None
+        } else {
+            Some(AabbTree::build(verts, control.faces())?)
+        };
+        // Joints inside the mesh (ray parity by the nearest hit's side, 3 directions).
+        if let Some(tree) = &tree {
+            let dirs = [
+                DVec3::new(0.5773, 0.5774, 0.5775),
+                DVec3::new(-0.6, 0.48, -0.64),
+                DVec3::new(0.36, -0.8, 0.48),
+            ];
+            for (j, p) in world.positions.iter().enumerate() {
+                let inside = dirs
+                    .iter()
+                    .filter(|d| {
+                        tree.ray(v3(*p), **d, f64::INFINITY)
+                            .is_some_and(|h| !h.front)
+                    })
+                    .count();
+                if inside < 2 {
+                    report.joints_outside.push(j);
+                }
+            }
+            if report.joints_outside.len() == nj {
+                return Err(Error::invalid(format!(
+                    "the skeleton lies outside the control mesh (none of its {nj} joints is \
+                     inside the closed surface); fit the skeleton into the model first"
+                )));
+            }
+            let outside = |j: usize| report.joints_outside.binary_search(&j).is_ok();
+            let before: Vec<usize> = segments.iter().map(|s| s.child).collect();
+            segments.retain(|s| !(outside(s.parent) && outside(s.child)));
+            report.outside_segments = before
+                .into_iter()
+                .filter(|c| !segments.iter().any(|s| s.child == *c))
+                .collect();
+            if segments.is_empty() {
+                return Err(Error::invalid(format!(
+                    "every segment of the skeleton lies outside the control mesh ({nj} \
+                     joints); fit the skeleton into the model first"
+                )));
+            }
+        }
+
+        #[derive(Default)]
+        struct Out {
+            terms: Vec<Term>,
+            segment: u32,
+            bracketed: bool,
+            occluded: bool,
+            constrained: bool,
+            unconstrained: bool,
+            oblique: usize,
+        }
+        let frames = &rest.frames;
+        let attach = |v: usize| -> Out {
+            let p = dv(verts[v]);
+            let mut out = Out::default();
+            let allowed = |seg: &Segment| {
+                constraints.iter().all(|c| {
+                    v3(c.normal).dot(p - v3(c.point)) <= 0.0 || !c.forbidden.contains(&seg.child)
+                })
+            };
+            let mut cands: Vec<(bool, f64, usize)> = Vec::with_capacity(segments.len());
+            let mut any_allowed = false;
+            for (k, seg) in segments.iter().enumerate() {
+                if !allowed(seg) {
+                    out.constrained = true;
+                    continue;
+                }
+                any_allowed = true;
+                let br = frames[seg.prox].side(p.to_array()) >= -eps
+                    && seg
+                        .dist
+                        .clone()
+                        .all(|kd| frames[kd].side(p.to_array()) <= eps);
+                let (d, _) = segment_distance(p, seg.a, seg.s, seg.len);
+                cands.push((br, d, k));
+            }
+            if !any_allowed {
+                out.unconstrained = true;
+                for (k, seg) in segments.iter().enumerate() {
+                    let (d, _) = segment_distance(p, seg.a, seg.s, seg.len);
+                    cands.push((false, d, k));
+                }
+            }
+            cands.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.2.cmp(&b.2)));
+            // visible: the straight line from P to its nearest point on the segment stays
+            // inside (crosses no part of the surface)
+            let visible = |k: usize| -> bool {
+                let Some(tree) = &tree else { return true };
+                let seg = &segments[k];
+                let (_, foot) = segment_distance(p, seg.a, seg.s, seg.len);
+                [foot].iter().all(|&q| {
+                    let d = (q - p).length();
+                    if d <= 1e-6 * size {
+                        return true;
+                    }
+                    // tilt zero direction components a hair: the tree's slab test takes
+                    // 0·∞ for a ray lying in a box face
+                    let mut dir = q - p;
+                    let tiny = 1e-9 * d;
+                    for c in [&mut dir.x, &mut dir.y, &mut dir.z] {
+                        if c.abs() < tiny {
+                            *c = tiny;
+                        }
+                    }
+                    tree.ray(p + 1e-3 * dir, dir, 1.0 - 2e-3).is_none()
+                })
+            };
+            // the nearest visible bracketing segment unless it is more than twice as far
+            // as the nearest visible one (then that one, α clamped); none visible: the
+            // nearest bracketing (else nearest) segment, counted as occluded
+            let mut nearest_visible: Option<(bool, f64, usize)> = None;
+            let mut pick = None;
+            for &c in &cands {
+                if let Some(nv) = nearest_visible {
+                    if c.1 > 2.0 * nv.1 + eps {
+                        break;
+                    }
+                }
+                if !visible(c.2) {
+                    continue;
+                }
+                if nearest_visible.is_none() {
+                    nearest_visible = Some(c);
+                }
+                if c.0 {
+                    pick = Some(c);
+                    break;
+                }
+            }
+            let (chosen, bracketed, occluded) = match (pick, nearest_visible) {
+                (Some(c), _) => (c.2, true, false),
+                (None, Some(c)) => (c.2, false, false),
+                (None, None) => {
+                    let c = cands.iter().find(|c| c.0).unwrap_or(&cands[0]);
+                    (c.2, c.0, true)
+                }
+            };
+            out.occluded = occluded;
+            out.bracketed = bracketed;
+            let seg = &segments[chosen];
+            out.segment = seg.child as u32;
+            let d0 = segment_distance(p, seg.a, seg.s, seg.len).0;
+            let dist: Vec<usize> = seg.dist.clone().collect();
+            let sides: Vec<f64> = dist
+                .iter()
+                .map(|&kd| frames[kd].side(p.to_array()))
+                .collect();
+            let weights = branch_weights(&sides);
+            for (g, &kd) in dist.iter().enumerate() {
+                let (mut t, oblique) = map_term(p, &frames[seg.prox], &frames[kd], seg.s, seg.len);
+                out.oblique += oblique as usize;
+                t.pair = (first_pair[seg.child] + g) as u32;
+                t.weight = weights[g];
+                t.d0 = d0;
+                out.terms.push(t);
+            }
+            out
+        };
+        let outs: Vec<Out> = (0..verts.len())
+            .into_par_iter()
+            .with_min_len(64)
+            .map(attach)
+            .collect();
+        let mut offsets = Vec::with_capacity(verts.len() + 1);
+        let mut terms = Vec::with_capacity(verts.len());
+        let mut segment = Vec::with_capacity(verts.len());
+        offsets.push(0u32);
+        for o in outs {
+            report.bracketed += o.bracketed as usize;
+            report.clamped += (!o.bracketed) as usize;
+            report.occluded += o.occluded as usize;
+            report.constrained += o.constrained as usize;
+            report.unconstrained += o.unconstrained as usize;
+            report.oblique += o.oblique;
+            report.branch_blended += (o.terms.len() > 1) as usize;
+            report.per_segment[o.segment as usize] += 1;
+            segment.push(o.segment);
+            terms.extend(o.terms);
+            offsets.push(terms.len() as u32);
+        }
+        Ok(SkeletonBinding {
+            skeleton: skeleton.clone(),
+            planes,
+            rest: verts.to_vec(),
+            pairs,
+            offsets,
+            terms,
+            segment,
+            report,
+            size,
+        })
+    }
+
+    /// What binding found.
+    pub fn report(&self) -> &BindReport {
+        &self.report
+    }
+
+    /// The skeleton bound to.
+    pub fn skeleton(&self) -> &Skeleton {
+        &self.skeleton
+    }
+
+    /// The joint-plane layout used (frames of [`crate::skeleton::JointPlanes`]).
+    pub fn planes(&self) -> &JointPlanes {
+        &self.planes
+    }
+
+    /// Rest positions of the control vertices, #V×3.
+    pub fn rest_positions(&self) -> &[[f32; 3]] {
+        &self.rest
+    }
+
+    /// Number of control vertices #V.
+    pub fn len(&self) -> usize {
+        self.rest.len()
+    }
+
+    /// True when there are no control vertices (never, for a successful bind).
+    pub fn is_empty(&self) -> bool {
+        self.rest.is_empty()
+    }
+
+    /// The segment each vertex is attached to, #V (its child joint index).
+    pub fn segments(&self) -> &[u32] {
+        &self.segment
+    }
+
+    /// The (segment, distal frame) pairs terms refer to.
+    pub fn pairs(&self) -> &[Pair] {
+        &self.pairs
+    }
+
+    /// The terms of vertex `v` (one per distal plane of its segment).
+    pub fn terms_of(&self, v: usize) -> &[Term] {
+        &self.terms[self.offsets[v] as usize..self.offsets[v + 1] as usize]
+    }
+
+    /// Size used for tolerances: the larger of the skeleton's and the mesh's diagonal.
+    pub fn size(&self) -> f64 {
+        self.size
+    }
+}
+
+/// Weights over the distal planes from the rest signed distances `sides` (#G):
+/// `w_g ∝ Π_{h≠g} side_h²`, so a vertex on plane `g` takes `w_g = 1`.
+fn branch_weights(sides: &[f64]) -> Vec<f64> {
+    if sides.len() == 1 {
+        return vec![1.0];
+    }
+    let raw: Vec<f64> = (0..sides.len())
+        .map(|g| {
+            sides
+                .iter()
+                .enumerate()
+                .filter(|(h, _)| *h != g)
+                .map(|(_, s)| s * s)
+                .product::<f64>()
+        })
+        .collect();
+    let sum: f64 = raw.iter().sum();
+    if sum > 0.0 && sum.is_finite() {
+        raw.iter().map(|w| w / sum).collect()
+    } else {
+        vec![1.0 / sides.len() as f64; sides.len()]
+    }
+}
+
+/// The mapping of `p` between the proximal frame `fi` and distal frame `fj` of a
+/// segment with unit direction `s` and length `len`. Returns the term (pair, weight and
+/// `d0` left for the caller) and whether the oblique fallback was used.
+fn map_term(p: DVec3, fi: &Frame, fj: &Frame, s: DVec3, len: f64) -> (Term, bool) {
+    let (ji, jj) = (v3(fi.origin), v3(fj.origin));
+    let (yi, yj) = (v3(fi.y), v3(fj.y));
+    let (ci, cj) = (yi.dot(s), yj.dot(s));
+    const MIN_COS: f64 = 0.1;
+    let mut oblique = ci < MIN_COS || cj < MIN_COS;
+    let (mut alpha, mut ri, mut rj) = (0.0, DVec3::ZERO, DVec3::ZERO);
+    if !oblique {
+        let ti = yi.dot(ji - p) / ci;
+        let tj = yj.dot(jj - p) / cj;
+        let gap = tj - ti;
+        if gap > 1e-12 * len {
+            let a = tj / gap;
+            let ac = a.clamp(0.0, 1.0);
+            // residual shared by both plane points when α is clamped
+            let e = (ac * ti + (1.0 - ac) * tj) * s;
+            alpha = ac;
+            ri = p + ti * s - ji - e;
+            rj = p + tj * s - jj - e;
+        } else {
+            oblique = true;
+        }
+    }
+    if oblique {
+        alpha = (1.0 - (p - ji).dot(s) / len).clamp(0.0, 1.0);
+        ri = p - ji;
+        rj = p - jj;
+    }
+    let coords = |f: &Frame, r: DVec3| [r.dot(v3(f.x)), r.dot(v3(f.y)), r.dot(v3(f.z))];
+    let prox = coords(fi, ri);
+    let dist = coords(fj, rj);
+    let factor = |f: &Frame, c: [f64; 3], sign: f64| {
+        let u = c[0] * v3(f.x) + c[2] * v3(f.z);
+        let l = u.length();
+        if l > 0.0 {
+            plane_factor(sign * u.dot(s) / l)
+        } else {
+            1.0
+        }
+    };
+    (
+        Term {
+            pair: 0,
+            weight: 1.0,
+            alpha,
+            prox,
+            dist,
+            f_prox: factor(fi, prox, 1.0),
+            f_dist: factor(fj, dist, -1.0),
+            d0: 0.0,
+        },
+        oblique,
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::deform::testkit::{cylinder_chain, dist};
+    use crate::deform::Deformer;
+    use crate::math::DQuat;
+    use crate::skeleton::Pose;
+
+    /// root(0) → 1 → {2 (left-up), 3 (right-up)}: a branching joint at 1.
+    fn y_skeleton() -> Skeleton {
+        Skeleton::new(
+            vec!["root".into(), "hub".into(), "l".into(), "r".into()],
+            vec![None, Some(0), Some(1), Some(1)],
+            vec![[0.0; 3], [0.0, 1.0, 0.0], [-0.6, 0.8, 0.0], [0.6, 0.8, 0.0]],
+            None,
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn branching_joint_blends_its_distal_planes_and_meets_each_branch() {
+        let s = y_skeleton();
+        let planes = JointPlanes::new(&s);
+        let kl = planes.index(1, Some(2)).unwrap();
+        let fl = planes.rest().frames[kl];
+        // points: below the hub (blended), and exactly on the left branch plane
+        let on_plane = {
+            let o = v3(fl.origin);
+            (o + 0.1 * v3(fl.x) + 0.05 * v3(fl.z)).to_array()
+        };
+        let pts = [[0.05, 0.5, 0.02], [0.0, 0.9, 0.05], on_plane];
+        let verts: Vec<[f32; 3]> = pts
+            .iter()
+            .map(|p| [p[0] as f32, p[1] as f32, p[2] as f32])
+            .collect();
+        let mesh = TriMesh::new(verts, vec![]).unwrap();
+        let everywhere = |seg: usize| Constraint {
+            point: [0.0, -100.0, 0.0],
+            normal: [0.0, 1.0, 0.0],
+            forbidden: vec![seg],
+        };
+        let b = SkeletonBinding::bind(&mesh, &s, &[everywhere(2), everywhere(3)]).unwrap();
+        for v in 0..3 {
+            assert_eq!(b.segments()[v], 1);
+            let t = b.terms_of(v);
+            assert_eq!(t.len(), 2, "one term per distal plane");
+            assert!((t.iter().map(|t| t.weight).sum::<f64>() - 1.0).abs() < 1e-12);
+        }
+        assert_eq!(b.report().branch_blended, 3);
+        let t = b.terms_of(2);
+        let wl = t
+            .iter()
+            .find(|t| b.pairs()[t.pair as usize].dist == kl)
+            .unwrap()
+            .weight;
+        assert!((wl - 1.0).abs() < 1e-9, "on the left plane: weight {wl}");
+        // the on-plane vertex lands on the same point from the left branch's segment
+        let left = SkeletonBinding::bind(&mesh, &s, &[everywhere(1), everywhere(3)]).unwrap();
+        assert_eq!(left.segments()[2], 2);
+        let mut rots = Pose::rest(&s).rotations().to_vec();
+        rots[0] = DQuat::from_rotation_x(0.3).to_array();
+        rots[1] = DQuat::from_rotation_z(0.7).to_array();
+        rots[2] = DQuat::from_rotation_y(0.9).to_array();
+        let pose = Pose::new(rots, [0.0; 3], None).unwrap();
+        let (a, c) = (b.deform(&pose).unwrap(), left.deform(&pose).unwrap());
+        assert!(dist(a[2], c[2]) < 1e-6, "{:?} vs {:?}", a[2], c[2]);
+        // exact at rest, including the blended vertices
+        let r = b.deform(&Pose::rest(&s)).unwrap();
+        for (p, q) in r.iter().zip(mesh.vertices()) {
+            assert!(dist(*p, *q) < 1e-6);
+        }
+    }
+
+    #[test]
+    fn fallbacks_are_counted_and_exact_at_rest() {
+        // vertices beyond the end effector and behind the root are bracketed by nothing
+        let s = y_skeleton();
+        let verts = vec![[0.0, -0.3, 0.1], [-0.8, 3.2, 0.0], [0.02, 0.4, 0.0]];
+        let mesh = TriMesh::new(verts.clone(), vec![]).unwrap();
+        let b = SkeletonBinding::bind(&mesh, &s, &[]).unwrap();
+        assert_eq!(b.report().clamped, 2, "{:?}", b.report());
+        assert_eq!(b.report().bracketed, 1);
+        let out = b.deform(&Pose::rest(&s)).unwrap();
+        for (p, q) in out.iter().zip(&verts) {
+            assert!(dist(*p, *q) < 1e-6, "{p:?} vs {q:?}");
+        }
+        let t = b.terms_of(0)[0];
+        assert!(t.alpha == 1.0, "clamped α");
+    }
+
+    /// A capped tube around the y axis moved to `x = cx`, from `y0` to `y1`.
+    fn tube(cx: f64, r: f64, y0: f64, y1: f64, v: &mut Vec<[f32; 3]>, f: &mut Vec<[u32; 3]>) {
+        let (around, along) = (24u32, 30u32);
+        let base = v.len() as u32;
+        for k in 0..=along {
+            let y = y0 + (y1 - y0) * k as f64 / along as f64;
+            for j in 0..around {
+                let t = std::f64::consts::TAU * j as f64 / around as f64;
+                v.push([(cx + r * t.cos()) as f32, y as f32, (-r * t.sin()) as f32]);
+            }
+        }
+        for k in 0..along {
+            for j in 0..around {
+                let a = base + k * around + j;
+                let b = base + k * around + (j + 1) % around;
+                f.push([a, b, b + around]);
+                f.push([a, b + around, a + around]);
+            }
+        }
+        let c0 = v.len() as u32;
+        v.push([cx as f32, y0 as f32, 0.0]);
+        v.push([cx as f32, y1 as f32, 0.0]);
+        let top = base + along * around;
+        for j in 0..around {
+            let jn = (j + 1) % around;
+            f.push([c0, base + jn, base + j]);
+            f.push([c0 + 1, top + j, top + jn]);
+        }
+    }
+
+    #[test]
+    fn visibility_keeps_torso_vertices_off_a_nearby_arm() {
+        // a wide torso (r = 0.5) and a thin arm beside it (r = 0.1, bone at x = 0.7): the
+        // torso's side vertices are nearer to the arm bone (0.2) than to their own (0.5)
+        // and bracketed by the arm's planes, but the arm's surface is in between
+        let (mut v, mut f) = (Vec::new(), Vec::new());
+        tube(0.0, 0.5, -0.2, 2.2, &mut v, &mut f);
+        let n_torso = v.len();
+        tube(0.7, 0.1, 0.2, 1.8, &mut v, &mut f);
+        let mesh = TriMesh::new(v, f).unwrap();
+        let s = Skeleton::new(
+            vec![
+                "root".into(),
+                "neck".into(),
+                "shoulder".into(),
+                "hand".into(),
+            ],
+            vec![None, Some(0), Some(0), Some(2)],
+            vec![[0.0; 3], [0.0, 2.0, 0.0], [0.7, 0.3, 0.0], [0.0, 1.4, 0.0]],
+            None,
+        )
+        .unwrap();
+        let b = SkeletonBinding::bind(&mesh, &s, &[]).unwrap();
+        let on_arm = (0..n_torso).filter(|&v| b.segments()[v] == 3).count();
+        assert_eq!(on_arm, 0, "torso vertices attached to the arm");
+        let arm = (n_torso..b.len()).filter(|&v| b.segments()[v] == 3).count();
+        assert!(
+            arm > (b.len() - n_torso) / 2,
+            "the arm's own vertices are on the arm"
+        );
+        assert!(b.report().occluded == 0, "{:?}", b.report());
+    }
+
+    #[test]
+    fn bad_input() {
+        let (mesh, s) = cylinder_chain();
+        let far = Skeleton::new(
+            vec!["a".into(), "b".into()],
+            vec![None, Some(0)],
+            vec![[5.0, 0.0, 0.0], [0.0, 1.0, 0.0]],
+            None,
+        )
+        .unwrap();
+        let e = SkeletonBinding::bind(&mesh, &far, &[]).unwrap_err();
+        assert!(e.to_string().contains("outside the control mesh"), "{e}");
+        let flat = Skeleton::new(
+            vec!["a".into(), "b".into()],
+            vec![None, Some(0)],
+            vec![[0.0; 3]; 2],
+            None,
+        )
+        .unwrap();
+        let e = SkeletonBinding::bind(&mesh, &flat, &[]).unwrap_err();
+        assert!(e.to_string().contains("non-zero length"), "{e}");
+        let bad = |normal: [f64; 3], forbidden: Vec<usize>| {
+            SkeletonBinding::bind(
+                &mesh,
+                &s,
+                &[Constraint {
+                    point: [0.0; 3],
+                    normal,
+                    forbidden,
+                }],
+            )
+            .unwrap_err()
+            .to_string()
+        };
+        assert!(bad([0.0; 3], vec![1]).contains("constraints[0]"));
+        assert!(bad([0.0, 1.0, 0.0], vec![0]).contains("not a segment"));
+        assert!(bad([0.0, 1.0, 0.0], vec![9]).contains("not a segment"));
+        let empty = TriMesh::new(vec![], vec![]).unwrap();
+        assert!(SkeletonBinding::bind(&empty, &s, &[]).is_err());
+    }
+}
