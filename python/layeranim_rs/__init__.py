@@ -9,20 +9,25 @@ pipeline and the ``layeranim`` command line.
 from layeranim_rs._core import (
     AabbTree,
     FormatError,
+    Fusion,
     InvalidInputError,
     LayeranimError,
     TriMesh,
     __version__,
 )
+from layeranim_rs.fusion import decimate, fuse
 from layeranim_rs.io import load_mesh, save_mesh
 
 __all__ = [
     "AabbTree",
     "FormatError",
+    "Fusion",
     "InvalidInputError",
     "LayeranimError",
     "TriMesh",
     "__version__",
+    "decimate",
+    "fuse",
     "load_mesh",
     "save_mesh",
 ]

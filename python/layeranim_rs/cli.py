@@ -16,6 +16,8 @@ from layeranim_rs import LayeranimError, __version__
 # Sub-command modules, in the order `layeranim --help` lists them.
 _COMMANDS = [
     "info",
+    "fuse",
+    "decimate",
 ]
 
 

@@ -166,6 +166,13 @@ pub fn boundary_taper(vertices: &[[f32; 3]], faces: &[[u32; 3]], length: f64) ->
 struct Prep {
     nv: NvTriangle,
     unit_n: DVec3,
+    /// dual basis of (e1, e2) in the plane: β = (q − V_a)·g1, γ = (q − V_a)·g2
+    g: [DVec3; 2],
+    /// how far below 0 the barycentrics (α, β, γ) of a voxel's projection onto the
+    /// plane may be for the voxel to lie in `NV(T)` (the vertex normals' tilt)
+    margin: [f64; 3],
+    /// the axis most parallel to the normal, iterated innermost from the slab
+    axis: usize,
     w: [f64; 3],
     lo: [i64; 3],
     hi: [i64; 3],
@@ -281,9 +288,32 @@ pub fn integrate_patch(
             }
             let lo = (lo / h).ceil();
             let hi = (hi / h).floor();
+            let unit_n = nv.n0 / l;
+            // projection of P = S + dN onto the plane lies within d_max·tilt of S
+            let tilt = n
+                .iter()
+                .map(|n| (n.length_squared() - n.dot(unit_n).powi(2)).max(0.0).sqrt())
+                .fold(0.0, f64::max);
+            let reach = dmax * tilt + 1e-9 * h;
+            let l2 = l * l;
+            let abs_n = unit_n.abs();
+            let axis = if abs_n.x >= abs_n.y && abs_n.x >= abs_n.z {
+                0
+            } else if abs_n.y >= abs_n.z {
+                1
+            } else {
+                2
+            };
             Some(Prep {
                 nv,
-                unit_n: nv.n0 / l,
+                unit_n,
+                g: [nv.e2.cross(nv.n0) / l2, nv.n0.cross(nv.e1) / l2],
+                margin: [
+                    reach * (nv.e2 - nv.e1).length() / l + 1e-6,
+                    reach * nv.e2.length() / l + 1e-6,
+                    reach * nv.e1.length() / l + 1e-6,
+                ],
+                axis,
                 w,
                 lo: [lo.x as i64, lo.y as i64, lo.z as i64],
                 hi: [hi.x as i64, hi.y as i64, hi.z as i64],
@@ -352,15 +382,38 @@ pub fn integrate_patch(
                 let p = preps[t as usize].as_ref().expect("binned triangles exist");
                 let lo = [0, 1, 2].map(|k| p.lo[k].max(base[k]));
                 let hi = [0, 1, 2].map(|k| p.hi[k].min(base[k] + BLOCK - 1));
-                for z in lo[2]..=hi[2] {
-                    for y in lo[1]..=hi[1] {
-                        for x in lo[0]..=hi[0] {
-                            let q = DVec3::new(x as f64 * h, y as f64 * h, z as f64 * h);
-                            if p.unit_n.dot(q - p.nv.va).abs() > dmax {
+                let k = p.axis;
+                let (i, j) = ((k + 1) % 3, (k + 2) % 3);
+                let nk = p.unit_n[k];
+                let c0 = p.unit_n.dot(p.nv.va);
+                for xi in lo[i]..=hi[i] {
+                    for xj in lo[j]..=hi[j] {
+                        // the slab |n·(q − V_a)| ≤ d_max along axis k
+                        let rest =
+                            c0 - p.unit_n[i] * (xi as f64 * h) - p.unit_n[j] * (xj as f64 * h);
+                        let (a, b) = ((rest - dmax) / (nk * h), (rest + dmax) / (nk * h));
+                        let kl = (a.min(b).ceil() as i64).max(lo[k]);
+                        let kh = (a.max(b).floor() as i64).min(hi[k]);
+                        for xk in kl..=kh {
+                            let mut c = [0i64; 3];
+                            c[i] = xi;
+                            c[j] = xj;
+                            c[k] = xk;
+                            let q = DVec3::new(c[0] as f64 * h, c[1] as f64 * h, c[2] as f64 * h);
+                            let r = q - p.nv.va;
+                            let li = local_index(c[0] - base[0], c[1] - base[1], c[2] - base[2]);
+                            // |n̂·(P − S)| ≤ |P − S| ≤ |d|: cannot beat the best so far
+                            let bound = best[li].map_or(dmax, |c| c.d.abs());
+                            if p.unit_n.dot(r).abs() > bound {
                                 continue;
                             }
-                            let li = local_index(x - base[0], y - base[1], z - base[2]);
-                            let bound = best[li].map_or(dmax, |c| c.d.abs());
+                            let (bb, gg) = (r.dot(p.g[0]), r.dot(p.g[1]));
+                            if bb < -p.margin[1]
+                                || gg < -p.margin[2]
+                                || 1.0 - bb - gg < -p.margin[0]
+                            {
+                                continue;
+                            }
                             let Some(c) = p.nv.map(q, bound, 1e-7) else {
                                 continue;
                             };

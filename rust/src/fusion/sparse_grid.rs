@@ -108,7 +108,7 @@ pub fn local_index(x: i64, y: i64, z: i64) -> usize {
 pub struct SparseGrid {
     index: HashMap<u64, u32>,
     keys: Vec<u64>,
-    blocks: Vec<Block>,
+    blocks: Vec<Box<Block>>,
 }
 
 /// Memory and occupancy of a grid.
@@ -146,12 +146,12 @@ impl SparseGrid {
     }
 
     /// Blocks, in storage order: `#blocks`.
-    pub fn blocks(&self) -> &[Block] {
+    pub fn blocks(&self) -> &[Box<Block>] {
         &self.blocks
     }
 
     /// Blocks, mutable (for parallel per-block updates).
-    pub fn blocks_mut(&mut self) -> &mut [Block] {
+    pub fn blocks_mut(&mut self) -> &mut [Box<Block>] {
         &mut self.blocks
     }
 
@@ -169,7 +169,7 @@ impl SparseGrid {
         let i = self.blocks.len() as u32;
         self.index.insert(key, i);
         self.keys.push(key);
-        self.blocks.push([Voxel::default(); BLOCK_VOXELS]);
+        self.blocks.push(Box::new([Voxel::default(); BLOCK_VOXELS]));
         i
     }
 
@@ -195,7 +195,8 @@ impl SparseGrid {
             blocks: self.blocks.len(),
             voxels: self.blocks.len() * BLOCK_VOXELS,
             observed_voxels: observed,
-            bytes: self.blocks.capacity() * std::mem::size_of::<Block>()
+            bytes: self.blocks.len() * std::mem::size_of::<Block>()
+                + self.blocks.capacity() * std::mem::size_of::<Box<Block>>()
                 + self.keys.capacity() * 8
                 + index_bytes,
         }

@@ -5,6 +5,7 @@
 mod arrays;
 mod detach;
 mod errors;
+mod fusion;
 mod mesh;
 mod spatial;
 
@@ -16,6 +17,8 @@ mod _core {
     #[pymodule_export]
     use super::errors::{FormatError, InvalidInputError, LayeranimError};
     #[pymodule_export]
+    use super::fusion::PyFusion;
+    #[pymodule_export]
     use super::mesh::PyTriMesh;
     #[pymodule_export]
     use super::spatial::PyAabbTree;
@@ -26,6 +29,7 @@ mod _core {
     fn init(m: &Bound<'_, PyModule>) -> PyResult<()> {
         m.add("__version__", env!("CARGO_PKG_VERSION"))?;
         m.add_function(wrap_pyfunction!(super::mesh::triangulate_range_grid, m)?)?;
+        m.add_function(wrap_pyfunction!(super::fusion::decimate_mesh, m)?)?;
         Ok(())
     }
 }

@@ -1,0 +1,88 @@
+"""``layeranim fuse INPUT... -o OUT --voxel-size H``: fuse overlapping scans."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from typing import Any
+
+from tqdm import tqdm
+
+from layeranim_rs._core import Fusion
+from layeranim_rs.fusion import count_patches, iter_patches
+from layeranim_rs.io import save_mesh
+
+
+def register(sub: Any) -> None:
+    p = sub.add_parser(
+        "fuse",
+        help="fuse overlapping mesh patches or range scans into one mesh",
+        description=(
+            "Geometric fusion (normal volumes on a sparse voxel grid, SPEC §3) of "
+            "overlapping mesh patches into one watertight-where-observed mesh. INPUT is a "
+            "mesh file, a folder of patch meshes, or a Stanford .conf scan set. Patch "
+            "normals must face the sensor."
+        ),
+    )
+    p.add_argument("inputs", nargs="+", metavar="INPUT", help="mesh file, folder or .conf")
+    p.add_argument("-o", "--output", required=True, metavar="OUT", help="output mesh file")
+    p.add_argument(
+        "--voxel-size", type=float, required=True, metavar="H", help="voxel size (data units)"
+    )
+    p.add_argument(
+        "--d-max",
+        type=float,
+        default=None,
+        metavar="D",
+        help="envelope around each patch (default max(4·H, 3·sigma))",
+    )
+    p.add_argument(
+        "--normal-agreement",
+        type=float,
+        default=0.5,
+        metavar="C",
+        help="cos of the largest angle between normals that are fused (default 0.5)",
+    )
+    p.add_argument(
+        "--sigma", type=float, default=None, help="measurement error of the patches (data units)"
+    )
+    p.add_argument(
+        "--min-weight", type=float, default=0.0, help="weight a voxel needs to count (default 0)"
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    vol = Fusion(args.voxel_size, d_max=args.d_max, normal_agreement=args.normal_agreement)
+    total = count_patches(args.inputs)
+    t0 = time.perf_counter()
+    tris = 0
+    with tqdm(total=total, unit="patch", disable=args.quiet) as bar:
+        for name, mesh in iter_patches(args.inputs):
+            bar.set_postfix_str(name.rsplit("/", 1)[-1])
+            vol.integrate(mesh, sigma=args.sigma)
+            tris += mesh.n_faces
+            bar.update()
+    t1 = time.perf_counter()
+    out = vol.extract_mesh(min_weight=args.min_weight)
+    t2 = time.perf_counter()
+    save_mesh(out, args.output)
+    s = vol.stats()
+    topo = out.topology()
+    print(
+        f"grid: {s['blocks']:,} blocks, {s['voxels']:,} voxels "
+        f"({s['observed_voxels']:,} observed), {s['bytes'] / 2**20:.1f} MiB "
+        f"({s['bytes_per_voxel']:.2f} B/voxel); voxel size {s['voxel_size']:g}, "
+        f"d_max {s['d_max']:g}"
+    )
+    print(
+        f"integrated {s['patches']} patches, {tris:,} triangles in {t1 - t0:.2f} s; "
+        f"extracted {out.n_faces:,} faces in {t2 - t1:.2f} s"
+    )
+    print(
+        f"{args.output}: {out.n_vertices:,} vertices, {out.n_faces:,} faces, "
+        f"{topo['components']} components, {len(topo['boundary_loops'])} boundary loops, "
+        f"watertight: {'yes' if topo['watertight'] else 'no'}"
+    )
+    return 0

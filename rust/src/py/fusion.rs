@@ -1,0 +1,182 @@
+//! Binding of [`crate::fusion`] and [`crate::simplify`]: the incremental `Fusion`
+//! volume and `decimate_mesh`.
+
+use std::sync::Arc;
+
+use pyo3::exceptions::PyTypeError;
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyTuple};
+
+use super::arrays::{attribute, float_rows, index_rows, AttrData};
+use super::detach::run;
+use super::mesh::PyTriMesh;
+use crate::fusion::Fusion;
+use crate::mesh::{Attribute, TriMesh};
+
+/// Fusion(voxel_size, d_max=None, normal_agreement=0.5): an incremental normal-volume
+/// fusion volume (SPEC §3) on a sparse grid of 8³ blocks.
+#[pyclass(name = "Fusion", module = "layeranim_rs._core")]
+pub struct PyFusion {
+    inner: Fusion,
+}
+
+enum PatchData {
+    Mesh(Arc<TriMesh>),
+    Arrays(Vec<[f32; 3]>, Vec<[u32; 3]>),
+}
+
+fn patch_data(patch: &Bound<'_, PyAny>) -> PyResult<PatchData> {
+    if let Ok(m) = patch.cast::<PyTriMesh>() {
+        return Ok(PatchData::Mesh(m.get().inner.clone()));
+    }
+    if let Ok(t) = patch.cast::<PyTuple>() {
+        if t.len() == 2 {
+            let v = float_rows::<3>(&t.get_item(0)?, "patch vertices")?;
+            let f = index_rows::<3>(&t.get_item(1)?, "patch faces")?;
+            return Ok(PatchData::Arrays(v, f));
+        }
+    }
+    Err(PyTypeError::new_err(format!(
+        "patch must be a TriMesh or a (vertices (n,3), faces (m,3)) tuple; got {}. Fix: \
+         pass layeranim_rs.TriMesh(vertices, faces) or (vertices, faces)",
+        patch.get_type().name()?
+    )))
+}
+
+#[pymethods]
+impl PyFusion {
+    #[new]
+    #[pyo3(signature = (voxel_size, d_max=None, normal_agreement=0.5))]
+    fn new(voxel_size: f64, d_max: Option<f64>, normal_agreement: f64) -> PyResult<Self> {
+        Ok(PyFusion {
+            inner: Fusion::new(voxel_size, d_max, normal_agreement)
+                .map_err(super::errors::to_py)?,
+        })
+    }
+
+    /// The voxel size.
+    #[getter]
+    fn voxel_size(&self) -> f64 {
+        self.inner.voxel_size()
+    }
+
+    /// The envelope d_max (None until fixed by the first patch when not given).
+    #[getter]
+    fn d_max(&self) -> Option<f64> {
+        self.inner.d_max()
+    }
+
+    /// integrate(patch, sigma=None, confidence=None) -> dict
+    ///
+    /// Add one patch (a TriMesh or a (vertices, faces) pair; normals must face the
+    /// sensor/outward). `sigma` is its measurement error (weight 1/σ²; also sets
+    /// d_max = max(4h, 3σ) when d_max was not given); `confidence` (n,) multiplies
+    /// the per-vertex weight (default: the mesh's "confidence" attribute if any).
+    #[pyo3(signature = (patch, sigma=None, confidence=None))]
+    fn integrate<'py>(
+        &mut self,
+        py: Python<'py>,
+        patch: &Bound<'py, PyAny>,
+        sigma: Option<f64>,
+        confidence: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let data = patch_data(patch)?;
+        let mut conf: Option<Vec<f32>> = match confidence {
+            Some(c) => match attribute(c, "confidence")? {
+                AttrData::F32(1, d) => Some(d),
+                _ => {
+                    return Err(PyTypeError::new_err(
+                        "confidence must be a 1-D (n,) float array, one value per vertex",
+                    ))
+                }
+            },
+            None => None,
+        };
+        if conf.is_none() {
+            if let PatchData::Mesh(m) = &data {
+                if let Some(Attribute::F32 { cols: 1, data }) = m.attributes().get("confidence") {
+                    conf = Some(data.clone());
+                }
+            }
+        }
+        let inner = &mut self.inner;
+        let rep = run(py, move || match &data {
+            PatchData::Mesh(m) => inner.integrate(m.vertices(), m.faces(), sigma, conf.as_deref()),
+            PatchData::Arrays(v, f) => inner.integrate(v, f, sigma, conf.as_deref()),
+        })?;
+        let d = PyDict::new(py);
+        d.set_item("triangles", rep.triangles)?;
+        d.set_item("skipped_triangles", rep.skipped_triangles)?;
+        d.set_item("candidates", rep.candidates)?;
+        d.set_item("new_blocks", rep.new_blocks)?;
+        Ok(d)
+    }
+
+    /// extract_mesh(min_weight=0.0) -> TriMesh: sparse Marching Cubes of the fused
+    /// zero level over cubes whose 8 corners all have weight > min_weight.
+    #[pyo3(signature = (min_weight=0.0))]
+    fn extract_mesh(&self, py: Python<'_>, min_weight: f64) -> PyResult<PyTriMesh> {
+        let inner = &self.inner;
+        Ok(PyTriMesh::wrap(run(py, || inner.extract_mesh(min_weight))?))
+    }
+
+    /// stats() -> dict: voxels, observed_voxels, blocks, bytes, bytes_per_voxel,
+    /// patches, triangles, voxel_size, d_max.
+    fn stats<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let s = self.inner.stats();
+        let d = PyDict::new(py);
+        d.set_item("voxels", s.grid.voxels)?;
+        d.set_item("observed_voxels", s.grid.observed_voxels)?;
+        d.set_item("blocks", s.grid.blocks)?;
+        d.set_item("bytes", s.grid.bytes)?;
+        d.set_item(
+            "bytes_per_voxel",
+            if s.grid.voxels > 0 {
+                s.grid.bytes as f64 / s.grid.voxels as f64
+            } else {
+                0.0
+            },
+        )?;
+        d.set_item("patches", s.patches)?;
+        d.set_item("triangles", s.triangles)?;
+        d.set_item("voxel_size", self.inner.voxel_size())?;
+        d.set_item("d_max", s.d_max)?;
+        Ok(d)
+    }
+
+    fn __repr__(&self) -> String {
+        let s = self.inner.stats();
+        format!(
+            "Fusion(voxel_size={}, d_max={:?}, patches={}, blocks={})",
+            self.inner.voxel_size(),
+            s.d_max,
+            s.patches,
+            s.grid.blocks
+        )
+    }
+}
+
+/// decimate_mesh(mesh, target_faces=None, max_error=None) -> (TriMesh, dict)
+///
+/// Quadric-error decimation (SPEC §3 step 5); the dict reports faces_before,
+/// faces_after, collapses, max_error (rms plane distance) and locked_vertices.
+#[pyfunction]
+#[pyo3(signature = (mesh, target_faces=None, max_error=None))]
+pub fn decimate_mesh<'py>(
+    py: Python<'py>,
+    mesh: &PyTriMesh,
+    target_faces: Option<usize>,
+    max_error: Option<f64>,
+) -> PyResult<(PyTriMesh, Bound<'py, PyDict>)> {
+    let m = mesh.inner.clone();
+    let (out, rep) = run(py, move || {
+        crate::simplify::decimate(&m, target_faces, max_error)
+    })?;
+    let d = PyDict::new(py);
+    d.set_item("faces_before", rep.faces_before)?;
+    d.set_item("faces_after", rep.faces_after)?;
+    d.set_item("collapses", rep.collapses)?;
+    d.set_item("max_error", rep.max_error)?;
+    d.set_item("locked_vertices", rep.locked_vertices)?;
+    Ok((PyTriMesh::wrap(out), d))
+}
