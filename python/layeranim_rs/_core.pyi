@@ -108,7 +108,6 @@ class Fusion:
 def decimate_mesh(
     mesh: TriMesh, target_faces: int | None = None, max_error: float | None = None
 ) -> tuple[TriMesh, dict[str, Any]]: ...
-
 def sample_capsules(
     a: npt.NDArray[Any],
     b: npt.NDArray[Any],

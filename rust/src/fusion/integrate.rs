@@ -171,6 +171,8 @@ struct Prep {
     /// how far below 0 the barycentrics (α, β, γ) of a voxel's projection onto the
     /// plane may be for the voxel to lie in `NV(T)` (the vertex normals' tilt)
     margin: [f64; 3],
+    /// altitudes of the triangle onto the edges opposite `V_a, V_b, V_c`
+    alt: [f64; 3],
     /// the axis most parallel to the normal, iterated innermost from the slab
     axis: usize,
     w: [f64; 3],
@@ -286,15 +288,22 @@ pub fn integrate_patch(
                     hi = hi.max(q);
                 }
             }
-            let lo = (lo / h).ceil();
-            let hi = (hi / h).floor();
             let unit_n = nv.n0 / l;
-            // projection of P = S + dN onto the plane lies within d_max·tilt of S
+            // The projection of P = S + dN onto the plane lies within d_max·tilt of S.
+            // On rough patches (tilt ~ 1) that reach is clipped to one voxel: a voxel
+            // farther out laterally maps with |d| > h and loses to the triangle it
+            // projects into; on smooth patches the clip never binds.
             let tilt = n
                 .iter()
                 .map(|n| (n.length_squared() - n.dot(unit_n).powi(2)).max(0.0).sqrt())
                 .fold(0.0, f64::max);
-            let reach = dmax * tilt + 1e-9 * h;
+            let reach = (dmax * tilt).min(h) + 1e-9 * h;
+            // bounding box of the (clipped) normal volume: the 6-point box ∩ the prism
+            let tlo = p[0].min(p[1]).min(p[2]);
+            let thi = p[0].max(p[1]).max(p[2]);
+            let slab = unit_n.abs() * dmax + DVec3::splat(reach);
+            let lo = (lo.max(tlo - slab) / h).ceil();
+            let hi = (hi.min(thi + slab) / h).floor();
             let l2 = l * l;
             let abs_n = unit_n.abs();
             let axis = if abs_n.x >= abs_n.y && abs_n.x >= abs_n.z {
@@ -312,6 +321,11 @@ pub fn integrate_patch(
                     reach * (nv.e2 - nv.e1).length() / l + 1e-6,
                     reach * nv.e2.length() / l + 1e-6,
                     reach * nv.e1.length() / l + 1e-6,
+                ],
+                alt: [
+                    l / (nv.e2 - nv.e1).length(),
+                    l / nv.e2.length(),
+                    l / nv.e1.length(),
                 ],
                 axis,
                 w,
@@ -378,60 +392,75 @@ pub fn integrate_patch(
             let b = super::sparse_grid::key_block(key);
             let base = [b[0] * BLOCK, b[1] * BLOCK, b[2] * BLOCK];
             let mut best: Vec<Option<Cand>> = vec![None; BLOCK_VOXELS];
-            for &(_, t) in &pairs[s..e] {
-                let p = preps[t as usize].as_ref().expect("binned triangles exist");
-                let lo = [0, 1, 2].map(|k| p.lo[k].max(base[k]));
-                let hi = [0, 1, 2].map(|k| p.hi[k].min(base[k] + BLOCK - 1));
-                let k = p.axis;
-                let (i, j) = ((k + 1) % 3, (k + 2) % 3);
-                let nk = p.unit_n[k];
-                let c0 = p.unit_n.dot(p.nv.va);
-                for xi in lo[i]..=hi[i] {
-                    for xj in lo[j]..=hi[j] {
-                        // the slab |n·(q − V_a)| ≤ d_max along axis k
-                        let rest =
-                            c0 - p.unit_n[i] * (xi as f64 * h) - p.unit_n[j] * (xj as f64 * h);
-                        let (a, b) = ((rest - dmax) / (nk * h), (rest + dmax) / (nk * h));
-                        let kl = (a.min(b).ceil() as i64).max(lo[k]);
-                        let kh = (a.max(b).floor() as i64).min(hi[k]);
-                        for xk in kl..=kh {
-                            let mut c = [0i64; 3];
-                            c[i] = xi;
-                            c[j] = xj;
-                            c[k] = xk;
-                            let q = DVec3::new(c[0] as f64 * h, c[1] as f64 * h, c[2] as f64 * h);
-                            let r = q - p.nv.va;
-                            let li = local_index(c[0] - base[0], c[1] - base[1], c[2] - base[2]);
-                            // |n̂·(P − S)| ≤ |P − S| ≤ |d|: cannot beat the best so far
-                            let bound = best[li].map_or(dmax, |c| c.d.abs());
-                            if p.unit_n.dot(r).abs() > bound {
-                                continue;
+            // two sweeps: first the triangles a voxel projects into (their root is
+            // usually the nearest and makes the bound tight), then all others
+            for sweep in 0..2 {
+                for &(_, t) in &pairs[s..e] {
+                    let p = preps[t as usize].as_ref().expect("binned triangles exist");
+                    let lo = [0, 1, 2].map(|k| p.lo[k].max(base[k]));
+                    let hi = [0, 1, 2].map(|k| p.hi[k].min(base[k] + BLOCK - 1));
+                    let k = p.axis;
+                    let (i, j) = ((k + 1) % 3, (k + 2) % 3);
+                    let nk = p.unit_n[k];
+                    let c0 = p.unit_n.dot(p.nv.va);
+                    for xi in lo[i]..=hi[i] {
+                        for xj in lo[j]..=hi[j] {
+                            // the slab |n·(q − V_a)| ≤ d_max along axis k
+                            let rest =
+                                c0 - p.unit_n[i] * (xi as f64 * h) - p.unit_n[j] * (xj as f64 * h);
+                            let (a, b) = ((rest - dmax) / (nk * h), (rest + dmax) / (nk * h));
+                            let kl = (a.min(b).ceil() as i64).max(lo[k]);
+                            let kh = (a.max(b).floor() as i64).min(hi[k]);
+                            for xk in kl..=kh {
+                                let mut c = [0i64; 3];
+                                c[i] = xi;
+                                c[j] = xj;
+                                c[k] = xk;
+                                let q =
+                                    DVec3::new(c[0] as f64 * h, c[1] as f64 * h, c[2] as f64 * h);
+                                let r = q - p.nv.va;
+                                let li =
+                                    local_index(c[0] - base[0], c[1] - base[1], c[2] - base[2]);
+                                let bound = best[li].map_or(dmax, |c| c.d.abs());
+                                let (bb, gg) = (r.dot(p.g[0]), r.dot(p.g[1]));
+                                let aa = 1.0 - bb - gg;
+                                if bb < -p.margin[1] || gg < -p.margin[2] || aa < -p.margin[0] {
+                                    continue;
+                                }
+                                let inside = bb >= 0.0 && gg >= 0.0 && aa >= 0.0;
+                                if inside != (sweep == 0) {
+                                    continue;
+                                }
+                                // exact: dist(q, T) ≤ |q − S| ≤ |d|, and dist(q, T) is at
+                                // least the plane distance and the in-plane distance to
+                                // the nearest violated edge line
+                                let pd = p.unit_n.dot(r);
+                                let out = (-aa * p.alt[0])
+                                    .max(-bb * p.alt[1])
+                                    .max(-gg * p.alt[2])
+                                    .max(0.0);
+                                if pd * pd + out * out > bound * bound {
+                                    continue;
+                                }
+                                let Some(c) = p.nv.map(q, bound, 1e-7) else {
+                                    continue;
+                                };
+                                if best[li].is_some_and(|b| c.d.abs() >= b.d.abs()) {
+                                    continue;
+                                }
+                                let g = c.gamma();
+                                let w = c.alpha * p.w[0] + c.beta * p.w[1] + g * p.w[2];
+                                let n = p.nv.na + p.nv.f1 * c.beta + p.nv.f2 * g;
+                                let nl = n.length();
+                                if !(nl > 0.0) {
+                                    continue;
+                                }
+                                best[li] = Some(Cand {
+                                    d: c.d,
+                                    w: w.max(0.0),
+                                    n: n / nl,
+                                });
                             }
-                            let (bb, gg) = (r.dot(p.g[0]), r.dot(p.g[1]));
-                            if bb < -p.margin[1]
-                                || gg < -p.margin[2]
-                                || 1.0 - bb - gg < -p.margin[0]
-                            {
-                                continue;
-                            }
-                            let Some(c) = p.nv.map(q, bound, 1e-7) else {
-                                continue;
-                            };
-                            if best[li].is_some_and(|b| c.d.abs() >= b.d.abs()) {
-                                continue;
-                            }
-                            let g = c.gamma();
-                            let w = c.alpha * p.w[0] + c.beta * p.w[1] + g * p.w[2];
-                            let n = p.nv.na + p.nv.f1 * c.beta + p.nv.f2 * g;
-                            let nl = n.length();
-                            if !(nl > 0.0) {
-                                continue;
-                            }
-                            best[li] = Some(Cand {
-                                d: c.d,
-                                w: w.max(0.0),
-                                n: n / nl,
-                            });
                         }
                     }
                 }

@@ -166,6 +166,12 @@ impl Fusion {
             });
         };
         let h = self.voxel_size;
+        if h > 0.5 * extent {
+            return Err(Error::invalid(format!(
+                "no surface can be resolved: voxel size {h} exceeds the data's extent \
+                 {extent:.6} (use a voxel size well below the extent)"
+            )));
+        }
         if self.grid.stats().observed_voxels == 0 {
             let why = if h > 0.5 * extent {
                 format!("voxel size {h} exceeds the data's extent {extent:.6}")

@@ -1,0 +1,126 @@
+//! Fusion kernels: integration throughput (patch triangles/s), sparse Marching Cubes
+//! throughput (output triangles/s) and bytes per stored voxel, on simulated pinhole
+//! views of a sphere of diameter 1 (σ = 0.5 % of its size, voxels at 1/256 of it —
+//! the setting of the issue). `cargo bench --no-default-features --bench fusion`.
+
+use std::time::Instant;
+
+use layeranim::fusion::Fusion;
+use layeranim::math::DVec3;
+use layeranim::simplify::decimate;
+
+/// A `w × h` pinhole range view of the sphere (centre 0, radius r) from `eye`, with
+/// Gaussian noise σ along the ray (Box–Muller on a splitmix stream).
+fn view(
+    eye: DVec3,
+    r: f64,
+    w: usize,
+    h: usize,
+    sigma: f64,
+    seed: u64,
+) -> (Vec<[f32; 3]>, Vec<[u32; 3]>) {
+    let fwd = (-eye).normalize();
+    let right = fwd.any_orthonormal_vector();
+    let up = right.cross(fwd);
+    let f = 1.2 * w as f64 / 2.0 / (r / eye.length()).asin().tan() / 1.25;
+    let mut s = seed;
+    let mut rnd = || {
+        s = s.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = s;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let mut idx = vec![u32::MAX; w * h];
+    let mut pts = Vec::new();
+    for y in 0..h {
+        for x in 0..w {
+            let d = (fwd * f
+                + right * (x as f64 + 0.5 - w as f64 / 2.0)
+                + up * (y as f64 + 0.5 - h as f64 / 2.0))
+                .normalize();
+            let b = eye.dot(d);
+            let c = eye.length_squared() - r * r;
+            let disc = b * b - c;
+            if disc <= 0.0 {
+                continue;
+            }
+            let t = -b - disc.sqrt();
+            let g = (-2.0 * rnd().max(1e-300).ln()).sqrt() * (std::f64::consts::TAU * rnd()).cos();
+            let p = eye + d * (t + sigma * g);
+            idx[y * w + x] = pts.len() as u32;
+            pts.push([p.x as f32, p.y as f32, p.z as f32]);
+        }
+    }
+    let mut faces = Vec::new();
+    let at = |x: usize, y: usize| idx[y * w + x];
+    for y in 0..h - 1 {
+        for x in 0..w - 1 {
+            let (a, b, c, d) = (at(x, y), at(x + 1, y), at(x + 1, y + 1), at(x, y + 1));
+            // counter-clockwise as seen from the eye
+            if a != u32::MAX && c != u32::MAX && b != u32::MAX {
+                faces.push([a, c, b]);
+            }
+            if a != u32::MAX && d != u32::MAX && c != u32::MAX {
+                faces.push([a, d, c]);
+            }
+        }
+    }
+    (pts, faces)
+}
+
+fn main() {
+    let (size, views) = (1.0, 20);
+    let sigma = 0.005 * size;
+    let h = size / 256.0;
+    let patches: Vec<_> = (0..views)
+        .map(|i| {
+            let z = 1.0 - 2.0 * (i as f64 + 0.5) / views as f64;
+            let phi = std::f64::consts::PI * (1.0 + 5f64.sqrt()) * i as f64;
+            let rr = (1.0 - z * z).sqrt();
+            let eye = DVec3::new(rr * phi.cos(), rr * phi.sin(), z) * 1.5;
+            view(eye, 0.5 * size, 320, 240, sigma, i as u64)
+        })
+        .collect();
+    let tris: usize = patches.iter().map(|p| p.1.len()).sum();
+    let mut vol = Fusion::new(h, None, 0.5).unwrap();
+    let t0 = Instant::now();
+    for (v, f) in &patches {
+        vol.integrate(v, f, Some(sigma), None).unwrap();
+    }
+    let ti = t0.elapsed().as_secs_f64();
+    let t1 = Instant::now();
+    let mesh = vol.extract_mesh(0.0).unwrap();
+    let te = t1.elapsed().as_secs_f64();
+    let st = vol.stats();
+    let rms = (mesh
+        .vertices()
+        .iter()
+        .map(|p| (layeranim::math::dv(*p).length() - 0.5 * size).powi(2))
+        .sum::<f64>()
+        / mesh.n_vertices() as f64)
+        .sqrt();
+    let t2 = Instant::now();
+    let (dec, _) = decimate(&mesh, Some(2000), None).unwrap();
+    let td = t2.elapsed().as_secs_f64();
+    println!("| step | time | throughput |");
+    println!("|---|---:|---:|");
+    println!(
+        "| integrate {views} views, {tris} triangles | {ti:.3} s | {:.2} M tri/s |",
+        tris as f64 / ti / 1e6
+    );
+    println!(
+        "| sparse MC, {} triangles | {te:.3} s | {:.2} M tri/s |",
+        mesh.n_faces(),
+        mesh.n_faces() as f64 / te / 1e6
+    );
+    println!("| decimate to {} faces | {td:.3} s | |", dec.n_faces());
+    println!(
+        "grid: {} blocks, {} voxels, {:.1} MiB, {:.2} bytes/voxel; rms error {:.3} σ",
+        st.grid.blocks,
+        st.grid.voxels,
+        st.grid.bytes as f64 / 1048576.0,
+        st.grid.bytes as f64 / st.grid.voxels as f64,
+        rms / sigma
+    );
+}
