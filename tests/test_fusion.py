@@ -6,7 +6,7 @@ Fibonacci sphere), intersected with the shape by sphere tracing its exact signed
 distance, Gaussian noise of standard deviation σ along the ray, triangulated with
 ``triangulate_range_grid`` (normals towards the sensor). The accuracy claim
 "rms ≤ 0.1 σ" needs many overlapping views for the noise to average out; the
-settings used are: 100 views, σ = 0.02, voxel size h = 0.05 (shapes of size ~2),
+settings used are: 100–140 views (``SHAPES``), σ = 0.02, voxel size h = 0.05 (shapes of size ~2),
 d_max = max(4h, 3σ) = 0.2 (the default).
 """
 
@@ -94,18 +94,19 @@ def check_closed(m: la.TriMesh) -> dict:
     return t
 
 
+# (signed distance, rays per side, half-width of the view, views)
 SHAPES = {
-    "sphere": (sdf_sphere, 40, 1.15),
-    "torus": (sdf_torus, 56, 1.5),
-    "plate": (sdf_plate, 48, 1.0),
+    "sphere": (sdf_sphere, 40, 1.15, 100),
+    "torus": (sdf_torus, 80, 1.5, 120),
+    "plate": (sdf_plate, 64, 1.0, 140),
 }
 
 
 @pytest.fixture(scope="module")
 def fused() -> dict[str, la.TriMesh]:
     out = {}
-    for name, (sdf, n, half) in SHAPES.items():
-        out[name] = la.fuse(views(sdf, 100, n, half), H, sigma=SIGMA)
+    for name, (sdf, n, half, n_views) in SHAPES.items():
+        out[name] = la.fuse(views(sdf, n_views, n, half), H, sigma=SIGMA)
     return out
 
 

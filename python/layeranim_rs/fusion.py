@@ -12,15 +12,15 @@ from __future__ import annotations
 import os
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
-from typing import Any, Union
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
 from layeranim_rs._core import Fusion, TriMesh, decimate_mesh
 
-Patch = Union[TriMesh, tuple[npt.NDArray[Any], npt.NDArray[Any]]]
-PathLike = Union[str, "os.PathLike[str]"]
+Patch = TriMesh | tuple[npt.NDArray[Any], npt.NDArray[Any]]
+PathLike = str | os.PathLike[str]
 
 
 def iter_patches(inputs: PathLike | Sequence[PathLike]) -> Iterator[tuple[str, TriMesh]]:
