@@ -196,7 +196,7 @@ fn smooth_normals(g: &EdgeGraph, normals: &[[f32; 3]], iterations: usize) -> Vec
 
 fn taper_from(g: &EdgeGraph, vertices: &[[f32; 3]], length: f64) -> Vec<f32> {
     let nv = vertices.len();
-    if !(length > 0.0) {
+    if length.is_nan() || length <= 0.0 {
         return vec![1.0; nv];
     }
     let (deg, adj) = (&g.deg, &g.adj);
@@ -378,14 +378,11 @@ pub fn integrate_patch(
             }
             let unit_n = nv.n0 / l;
             // The projection of P = S + dN onto the plane lies within d_max·tilt of S.
-            // On rough patches (tilt ~ 1) that reach is clipped to one voxel: a voxel
-            // farther out laterally maps with |d| > h and loses to the triangle it
-            // projects into; on smooth patches the clip never binds.
             let tilt = n
                 .iter()
                 .map(|n| (n.length_squared() - n.dot(unit_n).powi(2)).max(0.0).sqrt())
                 .fold(0.0, f64::max);
-            let reach = (dmax * tilt).min(h) + 1e-9 * h;
+            let reach = dmax * tilt + 1e-9 * h;
             // bounding box of the (clipped) normal volume: the 6-point box ∩ the prism
             let tlo = p[0].min(p[1]).min(p[2]);
             let thi = p[0].max(p[1]).max(p[2]);
@@ -540,7 +537,7 @@ pub fn integrate_patch(
                                 let w = c.alpha * p.w[0] + c.beta * p.w[1] + g * p.w[2];
                                 let n = p.nv.na + p.nv.f1 * c.beta + p.nv.f2 * g;
                                 let nl = n.length();
-                                if !(nl > 0.0) {
+                                if nl.is_nan() || nl <= 0.0 {
                                     continue;
                                 }
                                 best[li] = Some(Cand {

@@ -229,6 +229,8 @@ pub fn parse_obj(text: &str, path: &str, dir: Option<&Path>) -> Result<ObjLoad> 
     input.push_str(&body);
     drop(body);
 
+    // tobj adds option fields behind features; keep the struct update for those
+    #[allow(clippy::needless_update)]
     let options = tobj::LoadOptions {
         triangulate: true,
         single_index: false,

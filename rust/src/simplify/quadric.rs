@@ -101,7 +101,7 @@ impl Quadric {
         );
         let det = a.determinant();
         let scale = (q[0] + q[4] + q[7]).powi(3);
-        if !(det.abs() > 1e-10 * scale) {
+        if det.is_nan() || det.abs() <= 1e-10 * scale {
             return None;
         }
         let p = a.inverse() * DVec3::new(-q[3], -q[6], -q[8]);
