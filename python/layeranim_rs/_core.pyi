@@ -127,3 +127,117 @@ def polygonise(
     origin: tuple[float, float, float] | list[float],
     spacing: float,
 ) -> TriMesh: ...
+def render(
+    mesh: TriMesh,
+    width: int = 512,
+    height: int = 512,
+    view: str | tuple[float, float] | None = None,
+    projection: str = "orthographic",
+    fov: float = 35.0,
+    bounds: tuple[Any, Any] | None = None,
+    margin: float = 0.05,
+    vertices: npt.NDArray[Any] | None = None,
+    normals: npt.NDArray[Any] | None = None,
+    background: tuple[int, int, int, int] = ...,
+    shading: str = "smooth",
+    base_color: tuple[int, int, int] = ...,
+    vertex_colors: npt.NDArray[np.uint8] | None = None,
+    face_colors: npt.NDArray[np.uint8] | None = None,
+    texture: npt.NDArray[np.uint8] | None = None,
+    points: npt.NDArray[Any] | None = None,
+    segments: npt.NDArray[Any] | None = None,
+    line_color: tuple[int, int, int, int] = ...,
+    point_color: tuple[int, int, int, int] = ...,
+    line_width: float = 2.5,
+    point_radius: float = 4.5,
+    overlay_on_top: bool = True,
+    supersample: int = 2,
+    ambient: float = 0.3,
+    diffuse: float = 0.75,
+    light: tuple[float, float, float] = ...,
+) -> npt.NDArray[np.uint8]: ...
+def fit_camera(
+    lo: Any,
+    hi: Any,
+    width: int,
+    height: int,
+    view: str | tuple[float, float] | None = None,
+    projection: str = "orthographic",
+    fov: float = 35.0,
+    margin: float = 0.05,
+) -> dict[str, Any]: ...
+
+_F64 = npt.NDArray[np.float64]
+
+@final
+class Skeleton:
+    def __new__(
+        cls,
+        names: list[str],
+        parents: list[int],
+        rest_offsets: npt.NDArray[Any],
+        rest_rotations: npt.NDArray[Any] | None = None,
+    ) -> Skeleton: ...
+    @property
+    def names(self) -> list[str]: ...
+    @property
+    def parents(self) -> list[int]: ...
+    @property
+    def rest_offsets(self) -> _F64: ...
+    @property
+    def rest_rotations(self) -> _F64: ...
+    @property
+    def root(self) -> int: ...
+    @property
+    def n_joints(self) -> int: ...
+    def children(self, i: int) -> list[int]: ...
+    def order(self) -> list[int]: ...
+    def index(self, name: str) -> int: ...
+    def rest_positions(self) -> _F64: ...
+    def size(self) -> float: ...
+    def fk(self, pose: Pose) -> tuple[_F64, _F64]: ...
+    def fk_clip(
+        self,
+        rotations: npt.NDArray[Any],
+        root_translations: npt.NDArray[Any],
+        translations: npt.NDArray[Any] | None = None,
+    ) -> tuple[_F64, _F64]: ...
+    def frame_keys(self) -> list[tuple[int, int, str]]: ...
+    def rest_frames(self) -> _F64: ...
+    def joint_frames(self, positions: npt.NDArray[Any], rotations: npt.NDArray[Any]) -> _F64: ...
+    def clip_frames(self, positions: npt.NDArray[Any], rotations: npt.NDArray[Any]) -> _F64: ...
+    def __eq__(self, value: object, /) -> bool: ...
+
+@final
+class Pose:
+    def __new__(
+        cls,
+        rotations: npt.NDArray[Any],
+        root_translation: Any,
+        translations: npt.NDArray[Any] | None = None,
+    ) -> Pose: ...
+    @staticmethod
+    def rest(skeleton: Skeleton) -> Pose: ...
+    @property
+    def rotations(self) -> _F64: ...
+    @property
+    def root_translation(self) -> _F64: ...
+    @property
+    def translations(self) -> _F64 | None: ...
+
+def euler_to_quat(angles: npt.NDArray[Any], order: str) -> _F64: ...
+def quat_to_euler(quats: npt.NDArray[Any], order: str) -> _F64: ...
+def two_bone_ik(
+    skeleton: Skeleton, pose: Pose, end: int, target: Any, pole: Any | None = None
+) -> tuple[Pose, bool, float]: ...
+def sample_rotation_track(times: list[float], keys: npt.NDArray[Any], at: list[float]) -> _F64: ...
+def sample_vector_track(times: list[float], keys: npt.NDArray[Any], at: list[float]) -> _F64: ...
+def retarget_clip(
+    source: Skeleton,
+    rotations: npt.NDArray[Any],
+    root_translations: npt.NDArray[Any],
+    translations: npt.NDArray[Any] | None,
+    target: Skeleton,
+    pairs: list[tuple[int, int]],
+    root_scale: float,
+) -> tuple[_F64, _F64]: ...

@@ -15,7 +15,17 @@ from layeranim_rs import LayeranimError, __version__
 
 # Sub-command modules, in the order `layeranim --help` lists them.
 _COMMANDS = [
+    "demo",
     "info",
+    "render",
+    "fit",
+    "view",
+    "build",
+    "animate",
+    "skeleton",
+    "motion",
+    "bundle",
+    "convert",
     "fuse",
     "decimate",
 ]

@@ -19,7 +19,9 @@ pub mod geometry;
 pub mod io;
 pub mod math;
 pub mod mesh;
+pub mod render;
 pub mod simplify;
+pub mod skeleton;
 pub mod spatial;
 
 #[cfg(feature = "python")]

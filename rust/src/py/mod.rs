@@ -9,6 +9,8 @@ mod fusion;
 mod implicit;
 mod io;
 mod mesh;
+mod render;
+mod skeleton;
 mod spatial;
 
 use pyo3::prelude::*;
@@ -23,6 +25,8 @@ mod _core {
     #[pymodule_export]
     use super::mesh::PyTriMesh;
     #[pymodule_export]
+    use super::skeleton::{PyPose, PySkeleton};
+    #[pymodule_export]
     use super::spatial::PyAabbTree;
 
     use pyo3::prelude::*;
@@ -32,10 +36,18 @@ mod _core {
         m.add("__version__", env!("CARGO_PKG_VERSION"))?;
         m.add_function(wrap_pyfunction!(super::mesh::triangulate_range_grid, m)?)?;
         m.add_function(wrap_pyfunction!(super::fusion::decimate_mesh, m)?)?;
+        m.add_function(wrap_pyfunction!(super::render::render, m)?)?;
+        m.add_function(wrap_pyfunction!(super::render::fit_camera, m)?)?;
         m.add_function(wrap_pyfunction!(super::implicit::sample_capsules, m)?)?;
         m.add_function(wrap_pyfunction!(super::implicit::polygonise, m)?)?;
         m.add_function(wrap_pyfunction!(super::io::obj_load, m)?)?;
         m.add_function(wrap_pyfunction!(super::io::obj_dumps, m)?)?;
+        m.add_function(wrap_pyfunction!(super::skeleton::euler_to_quat, m)?)?;
+        m.add_function(wrap_pyfunction!(super::skeleton::quat_to_euler, m)?)?;
+        m.add_function(wrap_pyfunction!(super::skeleton::two_bone_ik, m)?)?;
+        m.add_function(wrap_pyfunction!(super::skeleton::sample_rotation_track, m)?)?;
+        m.add_function(wrap_pyfunction!(super::skeleton::sample_vector_track, m)?)?;
+        m.add_function(wrap_pyfunction!(super::skeleton::retarget_clip, m)?)?;
         Ok(())
     }
 }
