@@ -171,7 +171,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--height", type=int, default=240)
     ap.add_argument("--voxels", type=float, default=256, help="voxel size = size / VOXELS")
     ap.add_argument("--quick", action="store_true", help="10 views of 160×120, voxels 1/128")
-    a = ap.parse_args(argv)
+    a = ap.parse_args([] if argv is None else argv)
     if a.quick:
         a.views, a.width, a.height, a.voxels = 10, 160, 120, 128
     size = 1.0
@@ -210,4 +210,6 @@ def main(argv: list[str] | None = None) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    import sys
+
+    main(sys.argv[1:])
