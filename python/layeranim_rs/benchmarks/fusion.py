@@ -134,7 +134,7 @@ def run_vbg(views: list[dict], h: float, size: float, sigma: float) -> dict[str,
         )
         vbg.integrate(coords, depth, k, ext, 1.0, 3.0 * size, trunc)
     t1 = time.perf_counter()
-    mesh = vbg.extract_triangle_mesh()
+    mesh = vbg.extract_triangle_mesh(weight_threshold=1.0)  # observed once, like ours
     t2 = time.perf_counter()
     return dict(
         integrate=t1 - t0,
