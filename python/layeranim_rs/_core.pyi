@@ -108,6 +108,78 @@ class Fusion:
 def decimate_mesh(
     mesh: TriMesh, target_faces: int | None = None, max_error: float | None = None
 ) -> tuple[TriMesh, dict[str, Any]]: ...
+
+@final
+class SurfaceBinding:
+    @staticmethod
+    def bind(
+        highres: TriMesh, control: TriMesh, eps: float = 1e-9, window: float | None = None
+    ) -> SurfaceBinding: ...
+    @staticmethod
+    def from_arrays(
+        control: TriMesh,
+        faces: npt.NDArray[Any],
+        alpha_beta: npt.NDArray[Any],
+        offsets: npt.NDArray[Any],
+        fallback: npt.NDArray[Any],
+        max_fallback_residual: float = 0.0,
+    ) -> SurfaceBinding: ...
+    @staticmethod
+    def load(path: Any, control: TriMesh) -> SurfaceBinding: ...
+    def save(self, path: Any) -> None: ...
+    @property
+    def control(self) -> TriMesh: ...
+    @property
+    def n_vertices(self) -> int: ...
+    def __len__(self) -> int: ...
+    @property
+    def faces(self) -> _U32: ...
+    @property
+    def alpha_beta(self) -> _F32: ...
+    @property
+    def offsets(self) -> _F32: ...
+    @property
+    def fallback_vertices(self) -> _U32: ...
+    @property
+    def bytes_per_vertex(self) -> int: ...
+    def report(self) -> dict[str, Any]: ...
+    def deform(self, control_vertices: npt.NDArray[Any]) -> _F32: ...
+    def deform_into(self, control_vertices: npt.NDArray[Any], out: _F32) -> None: ...
+    def face_colours(self, highres: TriMesh) -> npt.NDArray[np.uint8]: ...
+
+def simulate_scan(
+    mesh: TriMesh,
+    sweeps: int = 24,
+    stripes_per_sweep: int = 120,
+    points_per_stripe: int = 256,
+    standoff: float | None = None,
+    fov_deg: float | None = None,
+    baseline: float | None = None,
+    range_noise: float = 0.0,
+    position_noise: float = 0.0,
+    orientation_noise: float = 0.0,
+    max_incidence_deg: float = 80.0,
+    dropout: float = 0.0,
+    wobble: float = 0.05,
+    stripe_rate_hz: float = 100.0,
+    seed: int = 0,
+) -> dict[str, Any]: ...
+def stitch_stripes(
+    positions: npt.NDArray[Any],
+    quaternions: npt.NDArray[Any],
+    offsets: npt.NDArray[Any],
+    points: npt.NDArray[Any],
+    valid: npt.NDArray[Any],
+    max_edge_factor: float = 3.0,
+    resolution: float | None = None,
+) -> tuple[TriMesh, npt.NDArray[np.uint32], float, float]: ...
+def stripes_to_world(
+    positions: npt.NDArray[Any],
+    quaternions: npt.NDArray[Any],
+    offsets: npt.NDArray[Any],
+    points: npt.NDArray[Any],
+) -> npt.NDArray[np.float32]: ...
+def fit_sphere(points: npt.NDArray[Any], radius: float | None = None) -> dict[str, Any]: ...
 def sample_capsules(
     a: npt.NDArray[Any],
     b: npt.NDArray[Any],

@@ -20,6 +20,8 @@ _COMMANDS = [
     "render",
     "fit",
     "view",
+    "scan",
+    "calibrate",
     "build",
     "animate",
     "skeleton",
@@ -28,6 +30,7 @@ _COMMANDS = [
     "convert",
     "fuse",
     "decimate",
+    "map",
 ]
 
 

@@ -8,8 +8,10 @@ mod errors;
 mod fusion;
 mod implicit;
 mod io;
+mod mapping;
 mod mesh;
 mod render;
+mod sensor;
 mod skeleton;
 mod spatial;
 
@@ -22,6 +24,7 @@ mod _core {
     use super::errors::{FormatError, InvalidInputError, LayeranimError};
     #[pymodule_export]
     use super::fusion::PyFusion;
+    use super::mapping::PySurfaceBinding;
     #[pymodule_export]
     use super::mesh::PyTriMesh;
     #[pymodule_export]
@@ -38,6 +41,10 @@ mod _core {
         m.add_function(wrap_pyfunction!(super::fusion::decimate_mesh, m)?)?;
         m.add_function(wrap_pyfunction!(super::render::render, m)?)?;
         m.add_function(wrap_pyfunction!(super::render::fit_camera, m)?)?;
+        m.add_function(wrap_pyfunction!(super::sensor::simulate_scan, m)?)?;
+        m.add_function(wrap_pyfunction!(super::sensor::stitch_stripes, m)?)?;
+        m.add_function(wrap_pyfunction!(super::sensor::stripes_to_world, m)?)?;
+        m.add_function(wrap_pyfunction!(super::sensor::fit_sphere, m)?)?;
         m.add_function(wrap_pyfunction!(super::implicit::sample_capsules, m)?)?;
         m.add_function(wrap_pyfunction!(super::implicit::polygonise, m)?)?;
         m.add_function(wrap_pyfunction!(super::io::obj_load, m)?)?;
