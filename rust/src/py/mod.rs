@@ -24,6 +24,7 @@ mod _core {
     use super::errors::{FormatError, InvalidInputError, LayeranimError};
     #[pymodule_export]
     use super::fusion::PyFusion;
+    #[pymodule_export]
     use super::mapping::PySurfaceBinding;
     #[pymodule_export]
     use super::mesh::PyTriMesh;
