@@ -10,6 +10,7 @@ from layeranim_rs._core import (
     AabbTree,
     DualQuaternionSkinning,
     FormatError,
+    Fusion,
     InvalidInputError,
     LayeranimError,
     LinearBlendSkinning,
@@ -23,6 +24,7 @@ from layeranim_rs._core import (
     quat_to_euler,
     two_bone_ik,
 )
+from layeranim_rs.fusion import decimate, fuse
 from layeranim_rs.io import load_mesh, load_skeleton, save_mesh, save_skeleton
 from layeranim_rs.mapping import load_binding, save_binding
 from layeranim_rs.motion import Motion, load_motion, save_motion
@@ -33,6 +35,7 @@ __all__ = [
     "AabbTree",
     "DualQuaternionSkinning",
     "FormatError",
+    "Fusion",
     "InvalidInputError",
     "LayeranimError",
     "LinearBlendSkinning",
@@ -43,7 +46,9 @@ __all__ = [
     "SurfaceBinding",
     "TriMesh",
     "__version__",
+    "decimate",
     "euler_to_quat",
+    "fuse",
     "load_binding",
     "load_mesh",
     "load_motion",

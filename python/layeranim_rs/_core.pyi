@@ -88,6 +88,28 @@ class AabbTree:
     ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float64], npt.NDArray[np.float64]]: ...
 
 @final
+class Fusion:
+    def __new__(
+        cls, voxel_size: float, d_max: float | None = None, normal_agreement: float = 0.5
+    ) -> Fusion: ...
+    @property
+    def voxel_size(self) -> float: ...
+    @property
+    def d_max(self) -> float | None: ...
+    def integrate(
+        self,
+        patch: TriMesh | tuple[npt.NDArray[Any], npt.NDArray[Any]],
+        sigma: float | None = None,
+        confidence: npt.NDArray[Any] | None = None,
+    ) -> dict[str, int]: ...
+    def extract_mesh(self, min_weight: float = 0.0) -> TriMesh: ...
+    def stats(self) -> dict[str, Any]: ...
+
+def decimate_mesh(
+    mesh: TriMesh, target_faces: int | None = None, max_error: float | None = None
+) -> tuple[TriMesh, dict[str, Any]]: ...
+
+@final
 class SurfaceBinding:
     @staticmethod
     def bind(

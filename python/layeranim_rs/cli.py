@@ -28,6 +28,8 @@ _COMMANDS = [
     "motion",
     "bundle",
     "convert",
+    "fuse",
+    "decimate",
     "map",
 ]
 

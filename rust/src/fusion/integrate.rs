@@ -78,56 +78,133 @@ pub struct IntegrateReport {
 /// Per-vertex taper `#V`: 0 on boundary vertices (those of an edge with one face, or
 /// of a non-manifold edge), rising linearly to 1 at edge-path distance `length`.
 pub fn boundary_taper(vertices: &[[f32; 3]], faces: &[[u32; 3]], length: f64) -> Vec<f32> {
-    let nv = vertices.len();
-    let mut keys: Vec<u64> = faces
-        .par_iter()
-        .flat_map_iter(|f| {
-            (0..3).map(move |k| {
-                let (a, b) = (f[k], f[(k + 1) % 3]);
-                ((a.min(b) as u64) << 32) | a.max(b) as u64
-            })
-        })
-        .collect();
-    keys.par_sort_unstable();
-    // unique edges with their face counts
-    let mut edges: Vec<(u32, u32)> = Vec::with_capacity(keys.len() / 2 + 1);
-    let mut dist = vec![f64::INFINITY; nv];
-    let mut i = 0;
-    while i < keys.len() {
-        let mut j = i + 1;
-        while j < keys.len() && keys[j] == keys[i] {
-            j += 1;
-        }
-        let (a, b) = ((keys[i] >> 32) as u32, keys[i] as u32);
-        if a != b {
-            edges.push((a, b));
-            if j - i != 2 {
-                dist[a as usize] = 0.0;
-                dist[b as usize] = 0.0;
-            }
-        }
-        i = j;
+    let g = EdgeGraph::new(vertices.len(), faces);
+    taper_from(&g, vertices, length)
+}
+
+/// The undirected edge graph of a patch (CSR) and its boundary vertices.
+pub struct EdgeGraph {
+    deg: Vec<u32>,
+    adj: Vec<u32>,
+    boundary: Vec<bool>,
+    median_edge: f64,
+}
+
+impl EdgeGraph {
+    /// Build from faces over `nv` vertices.
+    pub fn new(nv: usize, faces: &[[u32; 3]]) -> Self {
+        Self::build(nv, faces, None)
     }
-    if !(length > 0.0) {
+
+    fn build(nv: usize, faces: &[[u32; 3]], vertices: Option<&[[f32; 3]]>) -> Self {
+        let mut keys: Vec<u64> = faces
+            .par_iter()
+            .flat_map_iter(|f| {
+                (0..3).map(move |k| {
+                    let (a, b) = (f[k], f[(k + 1) % 3]);
+                    ((a.min(b) as u64) << 32) | a.max(b) as u64
+                })
+            })
+            .collect();
+        keys.par_sort_unstable();
+        // unique edges with their face counts
+        let mut edges: Vec<(u32, u32)> = Vec::with_capacity(keys.len() / 2 + 1);
+        let mut dist = vec![f64::INFINITY; nv];
+        let mut i = 0;
+        while i < keys.len() {
+            let mut j = i + 1;
+            while j < keys.len() && keys[j] == keys[i] {
+                j += 1;
+            }
+            let (a, b) = ((keys[i] >> 32) as u32, keys[i] as u32);
+            if a != b {
+                edges.push((a, b));
+                if j - i != 2 {
+                    dist[a as usize] = 0.0;
+                    dist[b as usize] = 0.0;
+                }
+            }
+            i = j;
+        }
+        let boundary: Vec<bool> = dist.iter().map(|&d| d == 0.0).collect();
+        let median_edge = match vertices {
+            Some(vs) if !edges.is_empty() => {
+                let mut l: Vec<f64> = edges
+                    .iter()
+                    .step_by((edges.len() / 4096).max(1))
+                    .map(|&(a, b)| (dv(vs[a as usize]) - dv(vs[b as usize])).length())
+                    .collect();
+                l.sort_by(f64::total_cmp);
+                l[l.len() / 2]
+            }
+            _ => 0.0,
+        };
+        // CSR adjacency
+        let mut deg = vec![0u32; nv + 1];
+        for &(a, b) in &edges {
+            deg[a as usize + 1] += 1;
+            deg[b as usize + 1] += 1;
+        }
+        for v in 0..nv {
+            deg[v + 1] += deg[v];
+        }
+        let mut fill = deg.clone();
+        let mut adj = vec![0u32; edges.len() * 2];
+        for &(a, b) in &edges {
+            adj[fill[a as usize] as usize] = b;
+            fill[a as usize] += 1;
+            adj[fill[b as usize] as usize] = a;
+            fill[b as usize] += 1;
+        }
+        EdgeGraph {
+            deg,
+            adj,
+            boundary,
+            median_edge,
+        }
+    }
+
+    fn neighbours(&self, v: usize) -> &[u32] {
+        &self.adj[self.deg[v] as usize..self.deg[v + 1] as usize]
+    }
+}
+
+/// Smooth unit normals `#V × 3` by `iterations` Jacobi steps of 1-ring averaging
+/// (deterministic: each vertex sums its neighbours in CSR order).
+fn smooth_normals(g: &EdgeGraph, normals: &[[f32; 3]], iterations: usize) -> Vec<[f32; 3]> {
+    let mut cur: Vec<DVec3> = normals.iter().map(|&n| dv(n)).collect();
+    for _ in 0..iterations {
+        cur = (0..cur.len())
+            .into_par_iter()
+            .with_min_len(4096)
+            .map(|v| {
+                if cur[v] == DVec3::ZERO {
+                    return DVec3::ZERO;
+                }
+                let mut s = cur[v];
+                for &u in g.neighbours(v) {
+                    s += cur[u as usize];
+                }
+                s.normalize_or(cur[v])
+            })
+            .collect();
+    }
+    cur.iter()
+        .map(|n| [n.x as f32, n.y as f32, n.z as f32])
+        .collect()
+}
+
+fn taper_from(g: &EdgeGraph, vertices: &[[f32; 3]], length: f64) -> Vec<f32> {
+    let nv = vertices.len();
+    if length.is_nan() || length <= 0.0 {
         return vec![1.0; nv];
     }
-    // CSR adjacency
-    let mut deg = vec![0u32; nv + 1];
-    for &(a, b) in &edges {
-        deg[a as usize + 1] += 1;
-        deg[b as usize + 1] += 1;
-    }
-    for v in 0..nv {
-        deg[v + 1] += deg[v];
-    }
-    let mut fill = deg.clone();
-    let mut adj = vec![0u32; edges.len() * 2];
-    for &(a, b) in &edges {
-        adj[fill[a as usize] as usize] = b;
-        fill[a as usize] += 1;
-        adj[fill[b as usize] as usize] = a;
-        fill[b as usize] += 1;
-    }
+    let (deg, adj) = (&g.deg, &g.adj);
+    let mut dist: Vec<f64> = g
+        .boundary
+        .iter()
+        .map(|&b| if b { 0.0 } else { f64::INFINITY })
+        .collect();
     // multi-source Dijkstra, bounded by `length`
     #[derive(PartialEq)]
     struct Item(f64, u32);
@@ -166,6 +243,15 @@ pub fn boundary_taper(vertices: &[[f32; 3]], faces: &[[u32; 3]], length: f64) ->
 struct Prep {
     nv: NvTriangle,
     unit_n: DVec3,
+    /// dual basis of (e1, e2) in the plane: β = (q − V_a)·g1, γ = (q − V_a)·g2
+    g: [DVec3; 2],
+    /// how far below 0 the barycentrics (α, β, γ) of a voxel's projection onto the
+    /// plane may be for the voxel to lie in `NV(T)` (the vertex normals' tilt)
+    margin: [f64; 3],
+    /// altitudes of the triangle onto the edges opposite `V_a, V_b, V_c`
+    alt: [f64; 3],
+    /// the axis most parallel to the normal, iterated innermost from the slab
+    axis: usize,
     w: [f64; 3],
     lo: [i64; 3],
     hi: [i64; 3],
@@ -241,7 +327,18 @@ pub fn integrate_patch(
     }
 
     let (normals, _) = vertex_normals(vs, fs);
-    let taper = boundary_taper(vs, fs, params.taper);
+    let graph = EdgeGraph::build(vs.len(), fs, Some(vs));
+    // Beyond the paper: normals at the voxel scale. Eq. 1 normals of a patch sampled
+    // much finer than the voxels are as noisy as its samples, and their normal
+    // volumes fold; Jacobi-smoothing them over ~2 voxel lengths keeps the mapping
+    // valid. The zero level (d = 0 on the triangles) does not depend on the normals.
+    let iterations = if graph.median_edge > 0.0 {
+        ((2.0 * h / graph.median_edge).powi(2).round() as usize).min(64)
+    } else {
+        0
+    };
+    let normals = smooth_normals(&graph, &normals, iterations);
+    let taper = taper_from(&graph, vs, params.taper);
     let vw: Vec<f64> = (0..vs.len())
         .map(|v| patch.weight * taper[v] as f64 * patch.confidence.map_or(1.0, |c| c[v] as f64))
         .collect();
@@ -279,11 +376,43 @@ pub fn integrate_patch(
                     hi = hi.max(q);
                 }
             }
-            let lo = (lo / h).ceil();
-            let hi = (hi / h).floor();
+            let unit_n = nv.n0 / l;
+            // The projection of P = S + dN onto the plane lies within d_max·tilt of S.
+            let tilt = n
+                .iter()
+                .map(|n| (n.length_squared() - n.dot(unit_n).powi(2)).max(0.0).sqrt())
+                .fold(0.0, f64::max);
+            let reach = dmax * tilt + 1e-9 * h;
+            // bounding box of the (clipped) normal volume: the 6-point box ∩ the prism
+            let tlo = p[0].min(p[1]).min(p[2]);
+            let thi = p[0].max(p[1]).max(p[2]);
+            let slab = unit_n.abs() * dmax + DVec3::splat(reach);
+            let lo = (lo.max(tlo - slab) / h).ceil();
+            let hi = (hi.min(thi + slab) / h).floor();
+            let l2 = l * l;
+            let abs_n = unit_n.abs();
+            let axis = if abs_n.x >= abs_n.y && abs_n.x >= abs_n.z {
+                0
+            } else if abs_n.y >= abs_n.z {
+                1
+            } else {
+                2
+            };
             Some(Prep {
                 nv,
-                unit_n: nv.n0 / l,
+                unit_n,
+                g: [nv.e2.cross(nv.n0) / l2, nv.n0.cross(nv.e1) / l2],
+                margin: [
+                    reach * (nv.e2 - nv.e1).length() / l + 1e-6,
+                    reach * nv.e2.length() / l + 1e-6,
+                    reach * nv.e1.length() / l + 1e-6,
+                ],
+                alt: [
+                    l / (nv.e2 - nv.e1).length(),
+                    l / nv.e2.length(),
+                    l / nv.e1.length(),
+                ],
+                axis,
                 w,
                 lo: [lo.x as i64, lo.y as i64, lo.z as i64],
                 hi: [hi.x as i64, hi.y as i64, hi.z as i64],
@@ -348,37 +477,75 @@ pub fn integrate_patch(
             let b = super::sparse_grid::key_block(key);
             let base = [b[0] * BLOCK, b[1] * BLOCK, b[2] * BLOCK];
             let mut best: Vec<Option<Cand>> = vec![None; BLOCK_VOXELS];
-            for &(_, t) in &pairs[s..e] {
-                let p = preps[t as usize].as_ref().expect("binned triangles exist");
-                let lo = [0, 1, 2].map(|k| p.lo[k].max(base[k]));
-                let hi = [0, 1, 2].map(|k| p.hi[k].min(base[k] + BLOCK - 1));
-                for z in lo[2]..=hi[2] {
-                    for y in lo[1]..=hi[1] {
-                        for x in lo[0]..=hi[0] {
-                            let q = DVec3::new(x as f64 * h, y as f64 * h, z as f64 * h);
-                            if p.unit_n.dot(q - p.nv.va).abs() > dmax {
-                                continue;
+            // two sweeps: first the triangles a voxel projects into (their root is
+            // usually the nearest and makes the bound tight), then all others
+            for sweep in 0..2 {
+                for &(_, t) in &pairs[s..e] {
+                    let p = preps[t as usize].as_ref().expect("binned triangles exist");
+                    let lo = [0, 1, 2].map(|k| p.lo[k].max(base[k]));
+                    let hi = [0, 1, 2].map(|k| p.hi[k].min(base[k] + BLOCK - 1));
+                    let k = p.axis;
+                    let (i, j) = ((k + 1) % 3, (k + 2) % 3);
+                    let nk = p.unit_n[k];
+                    let c0 = p.unit_n.dot(p.nv.va);
+                    for xi in lo[i]..=hi[i] {
+                        for xj in lo[j]..=hi[j] {
+                            // the slab |n·(q − V_a)| ≤ d_max along axis k
+                            let rest =
+                                c0 - p.unit_n[i] * (xi as f64 * h) - p.unit_n[j] * (xj as f64 * h);
+                            let (a, b) = ((rest - dmax) / (nk * h), (rest + dmax) / (nk * h));
+                            let kl = (a.min(b).ceil() as i64).max(lo[k]);
+                            let kh = (a.max(b).floor() as i64).min(hi[k]);
+                            for xk in kl..=kh {
+                                let mut c = [0i64; 3];
+                                c[i] = xi;
+                                c[j] = xj;
+                                c[k] = xk;
+                                let q =
+                                    DVec3::new(c[0] as f64 * h, c[1] as f64 * h, c[2] as f64 * h);
+                                let r = q - p.nv.va;
+                                let li =
+                                    local_index(c[0] - base[0], c[1] - base[1], c[2] - base[2]);
+                                let bound = best[li].map_or(dmax, |c| c.d.abs());
+                                let (bb, gg) = (r.dot(p.g[0]), r.dot(p.g[1]));
+                                let aa = 1.0 - bb - gg;
+                                if bb < -p.margin[1] || gg < -p.margin[2] || aa < -p.margin[0] {
+                                    continue;
+                                }
+                                let inside = bb >= 0.0 && gg >= 0.0 && aa >= 0.0;
+                                if inside != (sweep == 0) {
+                                    continue;
+                                }
+                                // exact: dist(q, T) ≤ |q − S| ≤ |d|, and dist(q, T) is at
+                                // least the plane distance and the in-plane distance to
+                                // the nearest violated edge line
+                                let pd = p.unit_n.dot(r);
+                                let out = (-aa * p.alt[0])
+                                    .max(-bb * p.alt[1])
+                                    .max(-gg * p.alt[2])
+                                    .max(0.0);
+                                if pd * pd + out * out > bound * bound {
+                                    continue;
+                                }
+                                let Some(c) = p.nv.map(q, bound, 1e-7) else {
+                                    continue;
+                                };
+                                if best[li].is_some_and(|b| c.d.abs() >= b.d.abs()) {
+                                    continue;
+                                }
+                                let g = c.gamma();
+                                let w = c.alpha * p.w[0] + c.beta * p.w[1] + g * p.w[2];
+                                let n = p.nv.na + p.nv.f1 * c.beta + p.nv.f2 * g;
+                                let nl = n.length();
+                                if nl.is_nan() || nl <= 0.0 {
+                                    continue;
+                                }
+                                best[li] = Some(Cand {
+                                    d: c.d,
+                                    w: w.max(0.0),
+                                    n: n / nl,
+                                });
                             }
-                            let li = local_index(x - base[0], y - base[1], z - base[2]);
-                            let bound = best[li].map_or(dmax, |c| c.d.abs());
-                            let Some(c) = p.nv.map(q, bound, 1e-7) else {
-                                continue;
-                            };
-                            if best[li].is_some_and(|b| c.d.abs() >= b.d.abs()) {
-                                continue;
-                            }
-                            let g = c.gamma();
-                            let w = c.alpha * p.w[0] + c.beta * p.w[1] + g * p.w[2];
-                            let n = p.nv.na + p.nv.f1 * c.beta + p.nv.f2 * g;
-                            let nl = n.length();
-                            if !(nl > 0.0) {
-                                continue;
-                            }
-                            best[li] = Some(Cand {
-                                d: c.d,
-                                w: w.max(0.0),
-                                n: n / nl,
-                            });
                         }
                     }
                 }

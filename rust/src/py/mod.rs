@@ -6,6 +6,7 @@ mod arrays;
 mod deform;
 mod detach;
 mod errors;
+mod fusion;
 mod implicit;
 mod io;
 mod mapping;
@@ -25,6 +26,8 @@ mod _core {
     #[pymodule_export]
     use super::errors::{FormatError, InvalidInputError, LayeranimError};
     #[pymodule_export]
+    use super::fusion::PyFusion;
+    #[pymodule_export]
     use super::mapping::PySurfaceBinding;
     #[pymodule_export]
     use super::mesh::PyTriMesh;
@@ -39,6 +42,7 @@ mod _core {
     fn init(m: &Bound<'_, PyModule>) -> PyResult<()> {
         m.add("__version__", env!("CARGO_PKG_VERSION"))?;
         m.add_function(wrap_pyfunction!(super::mesh::triangulate_range_grid, m)?)?;
+        m.add_function(wrap_pyfunction!(super::fusion::decimate_mesh, m)?)?;
         m.add_function(wrap_pyfunction!(super::render::render, m)?)?;
         m.add_function(wrap_pyfunction!(super::render::fit_camera, m)?)?;
         m.add_function(wrap_pyfunction!(super::sensor::simulate_scan, m)?)?;
