@@ -38,7 +38,7 @@ $(VENV)/.built: $(VENV)/.installed $(RUST_SRC) $(shell find python -name '*.py' 
 develop: $(VENV)/.built  ## build the Rust core (optimised) into .venv, package editable
 
 demo: develop  ## the main job on bundled data
-	$(VENV)/bin/layeranim info python/layeranim_rs/data/spot_control.obj
+	$(VENV)/bin/layeranim demo -o $(DEMO_OUT)
 
 test-rust: venv  ## Rust tests, with and without the Python binding layer
 	cargo test --quiet

@@ -113,27 +113,23 @@ def run_demo(
         pc2 = export_animation(model, motion, out / "walk.pc2", "pc2", frames, progress=False)
         glb = export_animation(model, motion, out / "walk.glb", "glb", frames, progress=False)
     with step("10. pictures"):
-        sheet_frames = list(frames)[:: max(1, len(frames) // 8)][:8]
+        k = max(1, len(frames) // 8)
+        sheet_range = range(frames.start, frames.stop, frames.step * k)[:8]
         verts, joints = [], []
-        for f, _c, h in model.animate(
-            motion,
-            range(
-                sheet_frames[0],
-                sheet_frames[-1] + 1,
-                max(1, sheet_frames[1] - sheet_frames[0]) if len(sheet_frames) > 1 else 1,
-            ),
-        ):
-            verts.append(h.copy())
-            joints.append(model.skeleton.fk(motion.pose(f))[0])
+        for f, _c, h in model.animate(motion, sheet_range):
+            j = model.skeleton.fk(motion.pose(f))[0]
+            walk = np.array([j[0, 0], 0.0, j[0, 2]])  # draw the walk in place
+            verts.append(h - walk)
+            joints.append(j - walk)
         sheet = render_frames(
             model.highres,
             verts,
             joints,
             model.skeleton,
-            labels=[f"frame {f}" for f in sheet_frames][: len(verts)],
+            labels=[f"frame {f}" for f in sheet_range],
             view="side",
-            size=(240, 320),
-            columns=4,
+            size=(240, 360),
+            columns=8,
         )
         save_png(sheet, out / "walk.png")
         fig9 = control_triangle_colors(model.highres, model.surface_binding.faces)

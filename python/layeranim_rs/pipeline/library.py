@@ -17,6 +17,8 @@ import numpy.typing as npt
 
 from layeranim_rs._core import TriMesh
 
+F64 = npt.NDArray[np.float64]
+
 
 @dataclass(frozen=True)
 class Template:
@@ -202,16 +204,55 @@ def body_mesh(
     return polygonise(field, tuple(lo), spacing)
 
 
+def _segment_distance(a0: F64, a1: F64, b0: F64, b1: F64, n: int = 24) -> float:
+    s = np.linspace(0.0, 1.0, n)[:, None]
+    pa = a0 + s * (a1 - a0)
+    pb = b0 + s * (b1 - b0)
+    return float(np.sqrt(((pa[:, None, :] - pb[None, :, :]) ** 2).sum(-1)).min())
+
+
+def separated(t: Template, gap: float) -> Template:
+    """The template with radii shrunk so that body segments that do not meet at a
+    joint (the two legs, the two feet, an arm and the torso) stay at least ``gap``
+    apart: a control model whose limbs are welded together would tie them in motion."""
+    # joints of a hidden segment count as their parent (hips and shoulders sit inside)
+    anchor = list(range(len(t.names)))
+    for i, p in enumerate(t.parents):
+        if p >= 0 and t.names[i] in t.hidden:
+            anchor[i] = anchor[p]
+    segs = [i for i, p in enumerate(t.parents) if p >= 0 and t.names[i] not in t.hidden]
+    scale = np.ones(len(t.names))
+    for x, i in enumerate(segs):
+        for j in segs[x + 1 :]:
+            ends_i = {anchor[i], anchor[t.parents[i]]}
+            ends_j = {anchor[j], anchor[t.parents[j]]}
+            if ends_i & ends_j:
+                continue
+            d = _segment_distance(
+                t.positions[t.parents[i]], t.positions[i], t.positions[t.parents[j]], t.positions[j]
+            )
+            ri, rj = float(t.radii[i].max()), float(t.radii[j].max())
+            if ri + rj + gap > d and ri + rj > 0:
+                f = max(d - gap, 0.2 * (ri + rj)) / (ri + rj)
+                scale[i] = min(scale[i], f)
+                scale[j] = min(scale[j], f)
+    return t.with_positions(t.positions, t.radii * scale[:, None])
+
+
 def control_model(t: Template, target_faces: int = 1500) -> TriMesh:
     """A low-resolution closed control model of the template's body: the capsule
-    surface polygonised coarsely, then decimated to about ``target_faces`` faces."""
+    surface (limbs kept apart, see :func:`separated`) polygonised coarsely, then
+    decimated to about ``target_faces`` faces."""
     from layeranim_rs import decimate
 
     a, b, r = t.capsules()
     size = float(np.linalg.norm(np.maximum(a, b).max(0) - np.minimum(a, b).min(0)))
     thin = float(r[r > 0].min())
-    body = body_mesh(t, spacing=min(size / 120, thin / 2.5))
-    out, _report = decimate(body, target_faces=target_faces)
+    spacing = min(size / 120, thin / 2.5)
+    blend = 0.3 * float(np.median(r[r > 0]))
+    t = separated(t, gap=blend + 3 * spacing)
+    body = body_mesh(t, spacing=spacing, blend=blend)
+    out: TriMesh = decimate(body, target_faces=target_faces)
     return out
 
 
