@@ -244,3 +244,75 @@ def inverse_bind_positions(
     bind = np.array([m @ np.linalg.inv(b) for b in ibm])[:, :3, 3]
     nodes = np.array([world[n][:3, 3] for n in sk["joints"]])
     return bind, nodes
+
+
+def load_skinned_mesh(
+    path: str | os.PathLike[str], skin: int = 0, scale: float = 1.0
+) -> tuple[Any, Skeleton, np.ndarray, np.ndarray]:
+    """A rigged glTF/GLB character as a control model: ``(mesh, skeleton, joints,
+    weights)``. The mesh is every primitive skinned by ``skin``, posed at the rest
+    pose of the node tree (``Σ w_j · world_j · inverseBind_j · v``, so it lines up with
+    the skeleton), with its UVs; ``joints``/``weights`` are ``(n, 4)`` skin weights
+    (normalised) indexing the skeleton's joints, for LBS/DQS."""
+    from layeranim_rs._core import TriMesh
+
+    p = Path(path)
+    g = GltfDocument(p)
+    doc = g.doc
+    skeleton = skeleton_of(g, skin, scale)
+    sk = doc["skins"][skin]
+    joints = sk["joints"]
+    shift = len(skeleton.names) - len(joints)  # a synthetic root, when one was added
+    ibm = (
+        g.accessor(sk["inverseBindMatrices"]).reshape(-1, 4, 4).transpose(0, 2, 1)
+        if "inverseBindMatrices" in sk
+        else np.tile(np.eye(4), (len(joints), 1, 1))
+    )
+    world, _ = world_matrices(doc)
+    skin_m = np.stack([world[n] for n in joints]) @ ibm  # (J, 4, 4)
+    verts, faces, uvs, jidx, wts = [], [], [], [], []
+    base = 0
+    for node in doc.get("nodes", []):
+        if node.get("skin") != skin or "mesh" not in node:
+            continue
+        for prim in doc["meshes"][node["mesh"]].get("primitives", []):
+            if prim.get("mode", 4) != 4:
+                continue
+            att = prim.get("attributes", {})
+            if "POSITION" not in att or "JOINTS_0" not in att or "WEIGHTS_0" not in att:
+                raise g.error(
+                    '"attributes"', "a skinned primitive needs POSITION, JOINTS_0, WEIGHTS_0"
+                )
+            v = g.accessor(att["POSITION"])
+            j = g.accessor(att["JOINTS_0"]).astype(np.int64)
+            w = g.accessor(att["WEIGHTS_0"])
+            if j.max(initial=0) >= len(joints) or (j < 0).any():
+                raise g.error('"JOINTS_0"', f"a joint index is outside the skin's {len(joints)}")
+            s = w.sum(axis=1, keepdims=True)
+            if (s <= 0).any():
+                raise g.error('"WEIGHTS_0"', "a vertex has no skin weight")
+            w = w / s
+            vh = np.concatenate([v, np.ones((len(v), 1))], axis=1)
+            posed = np.einsum("nk,nkab,nb->na", w, skin_m[j], vh)[:, :3]
+            idx = (
+                g.accessor(prim["indices"]).astype(np.int64).reshape(-1, 3)
+                if "indices" in prim
+                else np.arange(len(v)).reshape(-1, 3)
+            )
+            verts.append(posed * scale)
+            faces.append(idx + base)
+            uv = g.accessor(att["TEXCOORD_0"]) if "TEXCOORD_0" in att else None
+            uvs.append(uv)
+            jidx.append(j + shift)
+            wts.append(w)
+            base += len(v)
+    if not verts:
+        raise g.error('"meshes"', f"no triangle mesh is skinned by skin {skin}")
+    fa = np.concatenate(faces).astype(np.uint32)
+    kw: dict[str, Any] = {}
+    if all(u is not None for u in uvs):
+        uv = np.concatenate([u for u in uvs if u is not None]).astype(np.float32)
+        uv[:, 1] = 1.0 - uv[:, 1]  # glTF's origin is top-left, OBJ's bottom-left
+        kw = {"uvs": uv, "uv_faces": fa}
+    mesh = TriMesh(np.concatenate(verts).astype(np.float32), fa, **kw)
+    return mesh, skeleton, np.concatenate(jidx).astype(np.uint32), np.concatenate(wts)

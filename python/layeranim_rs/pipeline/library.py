@@ -125,7 +125,8 @@ def biped() -> Template:
         ("RightHand", "RightForeArm", (-0.25, 0.0, 0.0), (0.036, 0.030)),
         ("RightHand_end", "RightHand", (-0.14, 0.0, 0.0), (0.032, 0.022)),
     ]
-    return _build("biped", j, hidden=("LeftUpLeg", "RightUpLeg", "LeftShoulder", "RightShoulder"))
+    inside = ("LeftUpLeg", "RightUpLeg", "LeftShoulder", "RightShoulder")
+    return _build("biped", j, hidden=inside)
 
 
 def quadruped() -> Template:
@@ -204,32 +205,63 @@ def body_mesh(
     return polygonise(field, tuple(lo), spacing)
 
 
-def _segment_distance(a0: F64, a1: F64, b0: F64, b1: F64, n: int = 24) -> float:
-    s = np.linspace(0.0, 1.0, n)[:, None]
-    pa = a0 + s * (a1 - a0)
-    pb = b0 + s * (b1 - b0)
+def _segment_distance(
+    a0: F64, a1: F64, b0: F64, b1: F64, ta: float = 0.0, tb: float = 0.0, n: int = 24
+) -> float:
+    """Distance between segments a0→a1 and b0→b1, from parameters ``ta``/``tb`` on."""
+    pa = a0 + np.linspace(ta, 1.0, n)[:, None] * (a1 - a0)
+    pb = b0 + np.linspace(tb, 1.0, n)[:, None] * (b1 - b0)
     return float(np.sqrt(((pa[:, None, :] - pb[None, :, :]) ** 2).sum(-1)).min())
 
 
 def separated(t: Template, gap: float) -> Template:
-    """The template with radii shrunk so that body segments that do not meet at a
-    joint (the two legs, the two feet, an arm and the torso) stay at least ``gap``
-    apart: a control model whose limbs are welded together would tie them in motion."""
+    """The template with radii shrunk so that limbs on different branches (the two
+    shins and feet, a hand and the other arm) stay at least ``gap`` apart: a control
+    model whose limbs are welded together would tie them in motion. Segments of one
+    chain are left as they are, and so are two branches' first segments at the joint
+    where they split unless they run side by side (within 45°: legs, fingers; not a
+    shoulder and the neck). A branch's first segment is measured over its distal 70 %,
+    so the thighs part below the hips but still meet the pelvis."""
     # joints of a hidden segment count as their parent (hips and shoulders sit inside)
     anchor = list(range(len(t.names)))
     for i, p in enumerate(t.parents):
         if p >= 0 and t.names[i] in t.hidden:
             anchor[i] = anchor[p]
+
+    def ancestors(j: int) -> list[int]:
+        out = []
+        while j >= 0:
+            if not out or out[-1] != anchor[j]:
+                out.append(anchor[j])
+            j = t.parents[j]
+        return out  # from j up to the root, anchored
+
     segs = [i for i, p in enumerate(t.parents) if p >= 0 and t.names[i] not in t.hidden]
+    chain = {i: ancestors(i) for i in segs}
     scale = np.ones(len(t.names))
     for x, i in enumerate(segs):
         for j in segs[x + 1 :]:
-            ends_i = {anchor[i], anchor[t.parents[i]]}
-            ends_j = {anchor[j], anchor[t.parents[j]]}
-            if ends_i & ends_j:
-                continue
+            ai, aj = chain[i], chain[j]
+            if anchor[i] in aj or anchor[j] in ai:
+                continue  # one chain
+            lca = next(a for a in ai if a in aj)
+            first_i, first_j = anchor[t.parents[i]] == lca, anchor[t.parents[j]] == lca
+            if first_i and first_j:
+                # siblings at the split: apart only when they run side by side (legs)
+                di = t.positions[i] - t.positions[t.parents[i]]
+                dj = t.positions[j] - t.positions[t.parents[j]]
+                cos = float(di @ dj) / max(float(np.linalg.norm(di) * np.linalg.norm(dj)), 1e-12)
+                if cos < np.cos(np.radians(45.0)):
+                    continue
+            ti = 0.3 if first_i else 0.0
+            tj = 0.3 if first_j else 0.0
             d = _segment_distance(
-                t.positions[t.parents[i]], t.positions[i], t.positions[t.parents[j]], t.positions[j]
+                t.positions[t.parents[i]],
+                t.positions[i],
+                t.positions[t.parents[j]],
+                t.positions[j],
+                ti,
+                tj,
             )
             ri, rj = float(t.radii[i].max()), float(t.radii[j].max())
             if ri + rj + gap > d and ri + rj > 0:
