@@ -178,8 +178,9 @@ def test_rigged_gltf_is_a_control_model_that_animates_and_exports(shared_data, t
     jp = sk.rest_positions()
     assert (jp >= lo - 0.05).all() and (jp <= hi + 0.05).all()
     model, _ = build(mesh, control=mesh, skeleton=sk, deformer="lbs")
-    arm = next(i for i, n in enumerate(sk.names) if "arm" in n.lower() or "shoulder" in n.lower())
-    motion = _motion(sk, arm, (0.0, 0.0, 1.0))
+    # turn the joint that moves the most vertices' weights (names are node numbers here)
+    joint = int(np.bincount(joints[weights > 0.5], minlength=len(sk.names))[1:].argmax()) + 1
+    motion = _motion(sk, joint, (0.0, 0.0, 1.0))
     out = export_animation(model, motion, tmp_path / "cesium.pc2", "pc2", progress=False)
     pc2 = read_pc2(out[1])
     assert pc2.n_samples == motion.frames and np.isfinite(pc2.frames).all()
