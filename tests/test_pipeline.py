@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from tests.conftest import need
 
 import layeranim_rs as la
 from layeranim_rs.io.pc2 import read_pc2
@@ -17,7 +18,6 @@ from layeranim_rs.pipeline.bundle import Texture, load_bundle, save_bundle
 from layeranim_rs.pipeline.fit import fit_template
 from layeranim_rs.pipeline.layered import build, from_bundle, to_bundle
 from layeranim_rs.pipeline.library import LIBRARY, control_model, demo_subject, template
-from tests.conftest import need
 
 
 def _motion(skeleton: la.Skeleton, joint: int, axis: tuple[float, float, float], frames: int = 6):
@@ -144,8 +144,10 @@ def test_spot_keeps_its_texture_through_build_animate_export(shared_data, tmp_pa
     lo, hi = control.bounds()
     # a chain along the cow's long axis (z), inside the body
     c = (lo + hi) / 2
-    pts = np.array([[c[0], c[1], lo[2] * 0.6 + c[2] * 0.4], [c[0], c[1], c[2]], [c[0], c[1], hi[2] * 0.6]])
-    sk = la.Skeleton(["root", "mid", "end"], [-1, 0, 1], np.diff(np.vstack([[0, 0, 0], pts]), axis=0))
+    z = [lo[2] * 0.6 + c[2] * 0.4, c[2], hi[2] * 0.6]
+    pts = np.array([[c[0], c[1], zi] for zi in z])
+    offsets = np.diff(np.vstack([[0, 0, 0], pts]), axis=0)
+    sk = la.Skeleton(["root", "mid", "end"], [-1, 0, 1], offsets)
     model, _ = build(high, control=control, skeleton=sk, texture=tex)
     assert model.surface_binding.report()["fallback"] == 0
     path = tmp_path / "spot.lam"
