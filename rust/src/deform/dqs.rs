@@ -5,7 +5,7 @@
 
 use rayon::prelude::*;
 
-use super::lbs::{check_weights, RestJoints};
+use super::lbs::Skin;
 use super::{check_io, Deformer, SkinWeights};
 use crate::error::Result;
 use crate::mapping::SkeletonBinding;
@@ -15,60 +15,44 @@ use crate::skeleton::{Skeleton, WorldPose};
 /// Dual-quaternion skinning of a control model.
 #[derive(Debug, Clone)]
 pub struct DualQuaternionSkinning {
-    skeleton: Skeleton,
-    rest: Vec<[f32; 3]>,
-    weights: SkinWeights,
-    rest_pos: Vec<DVec3>,
-    rest_inv: Vec<DQuat>,
+    skin: Skin,
 }
 
 impl DualQuaternionSkinning {
     /// `rest`: the control model's rest positions (#V×3); `weights`: #V rows over the
     /// skeleton's joints.
     pub fn new(rest: &[[f32; 3]], skeleton: &Skeleton, weights: SkinWeights) -> Result<Self> {
-        check_weights(rest.len(), skeleton, &weights)?;
-        let rj = RestJoints::new(skeleton);
         Ok(DualQuaternionSkinning {
-            skeleton: skeleton.clone(),
-            rest: rest.to_vec(),
-            weights,
-            rest_pos: rj.positions,
-            rest_inv: rj.inv,
+            skin: Skin::new(rest, skeleton, weights)?,
         })
     }
 
     /// With automatic weights from a point-to-line binding
     /// ([`SkinWeights::from_binding`]).
     pub fn from_binding(binding: &SkeletonBinding) -> Self {
-        Self::new(
-            binding.rest_positions(),
-            binding.skeleton(),
-            SkinWeights::from_binding(binding),
-        )
-        .expect("the binding's weights match its mesh and skeleton")
+        DualQuaternionSkinning {
+            skin: Skin::from_binding(binding),
+        }
     }
 
     /// The weights.
     pub fn weights(&self) -> &SkinWeights {
-        &self.weights
+        &self.skin.weights
     }
 }
 
 impl Deformer for DualQuaternionSkinning {
     fn skeleton(&self) -> &Skeleton {
-        &self.skeleton
+        &self.skin.skeleton
     }
 
     fn rest_positions(&self) -> &[[f32; 3]] {
-        &self.rest
+        &self.skin.rest
     }
 
     fn deform_world_into(&self, world: &WorldPose, out: &mut [[f32; 3]]) -> Result<()> {
-        check_io(&self.skeleton, world, self.rest.len(), out)?;
-        let rj = RestJoints {
-            positions: self.rest_pos.clone(),
-            inv: self.rest_inv.clone(),
-        };
+        check_io(&self.skin.skeleton, world, self.skin.rest.len(), out)?;
+        let rj = &self.skin.joints;
         // (real, dual) parts as [x, y, z, w] vectors
         let dq: Vec<([f64; 4], [f64; 4])> = rj
             .transforms(world)
@@ -84,8 +68,8 @@ impl Deformer for DualQuaternionSkinning {
             .for_each(|(c, chunk)| {
                 for (k, o) in chunk.iter_mut().enumerate() {
                     let v = c * CHUNK + k;
-                    let p = crate::math::dv(self.rest[v]);
-                    let (js, ws) = self.weights.of(v);
+                    let p = crate::math::dv(self.skin.rest[v]);
+                    let (js, ws) = self.skin.weights.of(v);
                     // pivot: the heaviest influence
                     let mut piv = 0;
                     for i in 1..ws.len() {

@@ -11,6 +11,7 @@ use crate::math::{DMat3, DQuat, DVec3};
 use crate::skeleton::{rest_world, Skeleton, WorldPose};
 
 /// Rest joint positions and inverse rest rotations (shared with DQS).
+#[derive(Debug, Clone)]
 pub(crate) struct RestJoints {
     pub positions: Vec<DVec3>,
     pub inv: Vec<DQuat>,
@@ -59,30 +60,32 @@ pub(crate) fn check_weights(n: usize, s: &Skeleton, w: &SkinWeights) -> Result<(
 /// Linear-blend skinning of a control model.
 #[derive(Debug, Clone)]
 pub struct LinearBlendSkinning {
-    skeleton: Skeleton,
-    rest: Vec<[f32; 3]>,
-    weights: SkinWeights,
-    rest_pos: Vec<DVec3>,
-    rest_inv: Vec<DQuat>,
+    skin: Skin,
 }
 
-impl LinearBlendSkinning {
-    /// `rest`: the control model's rest positions (#V×3); `weights`: #V rows over the
-    /// skeleton's joints.
+/// What LBS and DQS share: the skeleton, the control model's rest positions, the
+/// weights and the rest joints.
+#[derive(Debug, Clone)]
+pub(crate) struct Skin {
+    pub skeleton: Skeleton,
+    pub rest: Vec<[f32; 3]>,
+    pub weights: SkinWeights,
+    pub joints: RestJoints,
+}
+
+impl Skin {
+    /// Validated: `rest` #V×3, `weights` #V rows over the skeleton's joints.
     pub fn new(rest: &[[f32; 3]], skeleton: &Skeleton, weights: SkinWeights) -> Result<Self> {
         check_weights(rest.len(), skeleton, &weights)?;
-        let rj = RestJoints::new(skeleton);
-        Ok(LinearBlendSkinning {
+        Ok(Skin {
             skeleton: skeleton.clone(),
             rest: rest.to_vec(),
             weights,
-            rest_pos: rj.positions,
-            rest_inv: rj.inv,
+            joints: RestJoints::new(skeleton),
         })
     }
 
-    /// With automatic weights from a point-to-line binding
-    /// ([`SkinWeights::from_binding`]).
+    /// With automatic weights from a point-to-line binding.
     pub fn from_binding(binding: &SkeletonBinding) -> Self {
         Self::new(
             binding.rest_positions(),
@@ -91,28 +94,43 @@ impl LinearBlendSkinning {
         )
         .expect("the binding's weights match its mesh and skeleton")
     }
+}
+
+impl LinearBlendSkinning {
+    /// `rest`: the control model's rest positions (#V×3); `weights`: #V rows over the
+    /// skeleton's joints.
+    pub fn new(rest: &[[f32; 3]], skeleton: &Skeleton, weights: SkinWeights) -> Result<Self> {
+        Ok(LinearBlendSkinning {
+            skin: Skin::new(rest, skeleton, weights)?,
+        })
+    }
+
+    /// With automatic weights from a point-to-line binding
+    /// ([`SkinWeights::from_binding`]).
+    pub fn from_binding(binding: &SkeletonBinding) -> Self {
+        LinearBlendSkinning {
+            skin: Skin::from_binding(binding),
+        }
+    }
 
     /// The weights.
     pub fn weights(&self) -> &SkinWeights {
-        &self.weights
+        &self.skin.weights
     }
 }
 
 impl Deformer for LinearBlendSkinning {
     fn skeleton(&self) -> &Skeleton {
-        &self.skeleton
+        &self.skin.skeleton
     }
 
     fn rest_positions(&self) -> &[[f32; 3]] {
-        &self.rest
+        &self.skin.rest
     }
 
     fn deform_world_into(&self, world: &WorldPose, out: &mut [[f32; 3]]) -> Result<()> {
-        check_io(&self.skeleton, world, self.rest.len(), out)?;
-        let rj = RestJoints {
-            positions: self.rest_pos.clone(),
-            inv: self.rest_inv.clone(),
-        };
+        check_io(&self.skin.skeleton, world, self.skin.rest.len(), out)?;
+        let rj = &self.skin.joints;
         let m: Vec<(DMat3, DVec3)> = rj
             .transforms(world)
             .into_iter()
@@ -124,8 +142,8 @@ impl Deformer for LinearBlendSkinning {
             .for_each(|(c, chunk)| {
                 for (k, o) in chunk.iter_mut().enumerate() {
                     let v = c * CHUNK + k;
-                    let p = crate::math::dv(self.rest[v]);
-                    let (js, ws) = self.weights.of(v);
+                    let p = crate::math::dv(self.skin.rest[v]);
+                    let (js, ws) = self.skin.weights.of(v);
                     let mut acc = DVec3::ZERO;
                     for (&j, &w) in js.iter().zip(ws) {
                         let (r, t) = &m[j as usize];
