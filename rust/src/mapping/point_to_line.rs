@@ -379,15 +379,7 @@ impl SkeletonBinding {
                     if d <= 1e-6 * size {
                         return true;
                     }
-                    // tilt zero direction components a hair: the tree's slab test takes
-                    // 0·∞ for a ray lying in a box face
-                    let mut dir = q - p;
-                    let tiny = 1e-9 * d;
-                    for c in [&mut dir.x, &mut dir.y, &mut dir.z] {
-                        if c.abs() < tiny {
-                            *c = tiny;
-                        }
-                    }
+                    let dir = q - p;
                     tree.ray(p + 1e-3 * dir, dir, 1.0 - 2e-3).is_none()
                 })
             };

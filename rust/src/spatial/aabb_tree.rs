@@ -107,10 +107,17 @@ fn ray_box(o: DVec3, inv: DVec3, lo: [f32; 3], hi: [f32; 3], t_max: f64) -> Opti
     let mut t0 = 0.0f64;
     let mut t1 = t_max;
     for k in 0..3 {
+        if inv[k].is_infinite() {
+            // parallel to this slab (dir[k] == 0): inside it or a miss; computing
+            // (lo − o)·∞ would give NaN for a ray lying in the box's face
+            if o[k] < lo[k] as f64 || o[k] > hi[k] as f64 {
+                return None;
+            }
+            continue;
+        }
         let a = (lo[k] as f64 - o[k]) * inv[k];
         let b = (hi[k] as f64 - o[k]) * inv[k];
         let (a, b) = if a <= b { (a, b) } else { (b, a) };
-        // NaN (0·∞ on a slab boundary) must not shrink the interval
         if a > t0 {
             t0 = a;
         }
@@ -551,6 +558,23 @@ mod tests {
         let a = one.install(|| AabbTree::build(&v, &f).unwrap());
         let b = many.install(|| AabbTree::build(&v, &f).unwrap());
         assert_eq!(a, b);
+    }
+
+    #[test]
+    fn axis_parallel_ray_in_a_box_face_meets_the_box() {
+        // dir = +x: the y and z slabs are parallel; the origin lies in the face y = 1
+        let inv = DVec3::new(1.0, f64::INFINITY, f64::INFINITY);
+        let (lo, hi) = ([0.0f32, 0.0, -1.0], [1.0f32, 1.0, 1.0]);
+        assert_eq!(
+            ray_box(DVec3::new(-1.0, 1.0, 0.0), inv, lo, hi, 10.0),
+            Some(1.0)
+        );
+        assert_eq!(
+            ray_box(DVec3::new(-1.0, 0.0, 1.0), inv, lo, hi, 10.0),
+            Some(1.0)
+        );
+        assert_eq!(ray_box(DVec3::new(-1.0, 1.5, 0.0), inv, lo, hi, 10.0), None);
+        assert_eq!(ray_box(DVec3::new(-1.0, 0.5, 0.0), inv, lo, hi, 0.5), None);
     }
 
     #[test]
