@@ -20,7 +20,8 @@ def available() -> list[str]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    names = list(sys.argv[1:] if argv is None else argv)
+    # `deform-quality` and `deform_quality` name the same module
+    names = [n.replace("-", "_") for n in (sys.argv[1:] if argv is None else argv)]
     known = available()
     if any(n in ("-h", "--help") for n in names):
         print(__doc__.strip())
