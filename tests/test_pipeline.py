@@ -198,3 +198,23 @@ def test_parse_frames():
     for bad in ("a:b", "1:2:3:4", "5:5"):
         with pytest.raises(ValueError, match="frames"):
             parse_frames(bad, 10)
+
+
+@pytest.mark.slow
+def test_view_of_a_bundle_moves_both_layers_with_the_motion(demo_out):
+    import argparse
+
+    from layeranim_rs.commands.view import _bundle_session
+    from layeranim_rs.pipeline.demo import WALK, bundled
+
+    args = argparse.Namespace(
+        mesh=str(demo_out / "model.lam"), motion=str(bundled(WALK)), scale="cmu", size="160x120"
+    )
+    s = _bundle_session(args)
+    assert set(s.animate) == {"control", "high-res"}
+    model = from_bundle(load_bundle(demo_out / "model.lam"), "model.lam")
+    motion = model.prepare_motion(la.load_motion(bundled(WALK), scale="cmu"))
+    for _f, c, h in model.animate(motion, range(40, 41)):
+        np.testing.assert_array_equal(s.animate["control"](40), c)
+        np.testing.assert_array_equal(s.animate["high-res"](40), h)
+    assert s.image("high-res", "front", 0) != s.image("high-res", "front", 40)

@@ -177,7 +177,31 @@ def run(args: argparse.Namespace) -> int:
         skeleton = skeleton_to_simple(src.skeleton)
     if args.frames and not args.motion:
         raise ValueError("--frames needs --motion")
-    if args.motion:
+    if args.motion and str(args.mesh).lower().endswith(".lam"):
+        # a layered model: the motion (retargeted) deforms the high-res mesh
+        from layeranim_rs.motion import load_motion
+        from layeranim_rs.pipeline.bundle import load_bundle
+        from layeranim_rs.pipeline.layered import from_bundle
+
+        model = from_bundle(load_bundle(args.mesh), args.mesh)
+        clip = model.prepare_motion(load_motion(args.motion, scale=_scale(args.scale)))
+        frames = parse_frames(args.frames or "::1", clip.frames)
+        if len(frames) > 400:
+            raise ValueError(f"{len(frames)} frames is too many for one sheet; use a STEP")
+        verts = [h.copy() for _f, _c, h in model.animate(clip, frames)]
+        joints = [model.skeleton.fk(clip.pose(i))[0] for i in frames]
+        img = render_frames(
+            mesh,
+            vertex_frames=verts,
+            joint_frames=None if args.no_skeleton else joints,
+            skeleton=None if args.no_skeleton else model.skeleton,
+            labels=[f"frame {i}  t={i / clip.fps:.2f}s" for i in frames],
+            view=views[0],
+            size=size,
+            **opts,
+        )
+        print(f"{args.output}: {len(frames)} frames of {args.motion}")
+    elif args.motion:
         motion = read_motion(args.motion, scale=_scale(args.scale))
         frames = parse_frames(args.frames or "::1", len(motion["frames"]))
         if len(frames) > 400:

@@ -44,19 +44,55 @@ def run(args: argparse.Namespace) -> int:
     from layeranim_rs.web.server import Session, serve
     from layeranim_rs.web.sources import open_source
 
-    src = open_source(args.mesh)
-    layers = {"high-res": src.highres}
-    if src.control is not None:
-        layers["control"] = src.control
-    if args.control:
-        layers["control"] = load_mesh(args.control)
-    session = Session(
+    if str(args.mesh).lower().endswith(".lam"):
+        session = _bundle_session(args)
+    else:
+        src = open_source(args.mesh)
+        layers = {"high-res": src.highres}
+        if src.control is not None:
+            layers["control"] = src.control
+        if args.control:
+            layers["control"] = load_mesh(args.control)
+        session = Session(
+            mode="view",
+            layers=layers,
+            motion=read_motion(args.motion, scale=_scale(args.scale)),
+            size=parse_size(args.size),
+        )
+    return serve(session, port=args.port, open_browser=not args.no_browser)
+
+
+def _bundle_session(args: argparse.Namespace) -> Any:
+    """A layered model: the motion (retargeted to the model's skeleton) drives the
+    skeleton, the control model (its deformer) and the high-res mesh (its binding)."""
+    import numpy as np
+
+    from layeranim_rs.motion import load_motion
+    from layeranim_rs.pipeline.bundle import load_bundle
+    from layeranim_rs.pipeline.layered import from_bundle
+    from layeranim_rs.render import parse_size
+    from layeranim_rs.web.adapter import motion_to_simple
+    from layeranim_rs.web.server import Session
+
+    model = from_bundle(load_bundle(args.mesh), args.mesh)
+    motion = model.prepare_motion(load_motion(args.motion, scale=_scale(args.scale)))
+    deformer = model.control_deformer()
+
+    def control(f: int) -> np.ndarray:
+        out: np.ndarray = deformer.deform(motion.pose(f))
+        return out
+
+    def highres(f: int) -> np.ndarray:
+        out: np.ndarray = model.surface_binding.deform(control(f))
+        return out
+
+    return Session(
         mode="view",
-        layers=layers,
-        motion=read_motion(args.motion, scale=_scale(args.scale)),
+        layers={"high-res": model.highres, "control": model.control},
+        motion=motion_to_simple(motion),
+        animate={"control": control, "high-res": highres},
         size=parse_size(args.size),
     )
-    return serve(session, port=args.port, open_browser=not args.no_browser)
 
 
 def _scale(text: str) -> float | str:
