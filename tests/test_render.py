@@ -120,23 +120,13 @@ def test_scalar_colors_ramp():
     assert c[1].tolist() == [33, 145, 140]
 
 
-def cube_triangle_labels(v: np.ndarray) -> np.ndarray:
-    """For each point, the triangle (0..11) of the box around the points that the ray
-    from the box centre through the point meets (a stand-in for the point-to-surface
-    mapping onto a 12-triangle cube control model)."""
-    lo, hi = v.min(0), v.max(0)
-    d = (v - (lo + hi) / 2) / ((hi - lo) / 2)
-    axis = np.abs(d).argmax(1)
-    sign = d[np.arange(len(d)), axis] > 0
-    face = axis * 2 + sign
-    a, b = (axis + 1) % 3, (axis + 2) % 3
-    upper = d[np.arange(len(d)), a] > d[np.arange(len(d)), b]  # which half of the face
-    return (face * 2 + upper).astype(np.int64)
-
-
 def test_fig9_bunny_on_a_cube_shows_twelve_colours(shared_data):
+    from tests.test_mapping import cube_around
+
     bunny = la.load_mesh(need(shared_data / "bunny_reference" / "bun_zipper_res2.ply"))
-    labels = cube_triangle_labels(np.asarray(bunny.vertices, np.float64))
+    # the real point-to-surface mapping onto the 12-triangle cube (paper fig. 9)
+    binding = la.SurfaceBinding.bind(bunny, cube_around(bunny.vertices))
+    labels = binding.faces.astype(np.int64)
     assert set(labels.tolist()) == set(range(12))
     colors = R.control_triangle_colors(bunny, labels)
     palette = {tuple(x) for x in R.label_colors(np.arange(12))}
