@@ -202,3 +202,14 @@ def test_makehuman_skeleton(shared_data: Path) -> None:
     # decimetres, +Y up: the head is ~16 dm above the feet
     assert 14 < pos[s.index("head")][1] - pos[s.index("foot.L")][1] < 18
     assert pos[s.index("upperarm01.L")][0] > 0
+
+
+def test_resolve_scale_takes_numbers_their_text_and_units():
+    from layeranim_rs.motion import UNITS, resolve_scale
+
+    assert resolve_scale(2.5) == 2.5
+    assert resolve_scale("2.5") == 2.5
+    assert resolve_scale("cm") == UNITS["cm"]
+    for bad in ("furlong", "-1", "0", "nan"):
+        with pytest.raises(ValueError):
+            resolve_scale(bad)

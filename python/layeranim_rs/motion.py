@@ -29,11 +29,17 @@ UNITS: dict[str, float] = {
 
 
 def resolve_scale(scale: float | str) -> float:
-    """A number, or a unit name from :data:`UNITS` (converting to metres)."""
+    """A number (or its text, as a command line gives it), or a unit name from
+    :data:`UNITS` (converting to metres)."""
     if isinstance(scale, str):
-        if scale not in UNITS:
-            raise ValueError(f"unknown unit {scale!r}; known: {', '.join(UNITS)}")
-        return UNITS[scale]
+        if scale in UNITS:
+            return UNITS[scale]
+        try:
+            scale = float(scale)
+        except ValueError:
+            raise ValueError(
+                f"unknown unit {scale!r}; give a number or one of: {', '.join(UNITS)}"
+            ) from None
     s = float(scale)
     if not (np.isfinite(s) and s > 0):
         raise ValueError(f"scale must be a positive number, got {scale!r}")

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import contextlib
 from typing import Any
 
 
@@ -46,16 +45,13 @@ def register(sub: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from layeranim_rs.motion import load_motion
+    from layeranim_rs.motion import load_motion, resolve_scale
     from layeranim_rs.pipeline.animate import export_animation, parse_frames
     from layeranim_rs.pipeline.bundle import load_bundle
     from layeranim_rs.pipeline.layered import from_bundle
 
     model = from_bundle(load_bundle(args.bundle), args.bundle)
-    scale: Any = args.scale
-    with contextlib.suppress(ValueError):
-        scale = float(scale)
-    motion = model.prepare_motion(load_motion(args.motion, scale=scale))
+    motion = model.prepare_motion(load_motion(args.motion, scale=resolve_scale(args.scale)))
     if args.fps:
         motion = motion.resample(args.fps)
     frames = parse_frames(args.frames, motion.frames)

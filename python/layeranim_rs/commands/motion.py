@@ -38,13 +38,6 @@ def register(sub: Any) -> None:
     p.set_defaults(run=run)
 
 
-def _scale(s: str) -> float:
-    try:
-        return resolve_scale(float(s))
-    except ValueError:
-        return resolve_scale(s)
-
-
 def summary(path: str, scale: float = 1.0) -> dict[str, Any]:
     """The facts ``layeranim motion info`` prints."""
     m = load_motion(path, scale=scale)
@@ -66,7 +59,7 @@ def summary(path: str, scale: float = 1.0) -> dict[str, Any]:
 
 def run(args: argparse.Namespace) -> int:
     if args.motion_command == "info":
-        s = summary(args.file, _scale(args.scale))
+        s = summary(args.file, resolve_scale(args.scale))
         if args.json:
             print(json.dumps(s))
             return 0
@@ -82,14 +75,14 @@ def run(args: argparse.Namespace) -> int:
         print(f"  rest size       {s['rest_size']:.6g}")
         return 0
     if args.motion_command == "convert":
-        m = load_motion(args.clip, scale=_scale(args.scale))
+        m = load_motion(args.clip, scale=resolve_scale(args.scale))
         if args.fps:
             m = m.resample(args.fps)
         save_motion(m, args.out)
         print(f"wrote {args.out} ({m.frames} frames at {m.fps:.6g} fps)")
         return 0
-    m = load_motion(args.clip, scale=_scale(args.scale))
-    target = load_skeleton(args.to, scale=_scale(args.target_scale))
+    m = load_motion(args.clip, scale=resolve_scale(args.scale))
+    target = load_skeleton(args.to, scale=resolve_scale(args.target_scale))
     out = retarget(m, target, args.map, args.root_scale)
     save_motion(out, args.output)
     src, dst = foot_report(m), foot_report(out)

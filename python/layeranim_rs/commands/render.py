@@ -149,7 +149,7 @@ def _texture(args: argparse.Namespace, own: Any) -> Any:
 
 
 def run(args: argparse.Namespace) -> int:
-    from layeranim_rs.commands.view import _scale
+    from layeranim_rs.motion import resolve_scale
     from layeranim_rs.web.adapter import read_motion, read_skeleton, skeleton_to_simple
     from layeranim_rs.web.sources import open_source
 
@@ -184,7 +184,7 @@ def run(args: argparse.Namespace) -> int:
         from layeranim_rs.pipeline.layered import from_bundle
 
         model = from_bundle(load_bundle(args.mesh), args.mesh)
-        clip = model.prepare_motion(load_motion(args.motion, scale=_scale(args.scale)))
+        clip = model.prepare_motion(load_motion(args.motion, scale=resolve_scale(args.scale)))
         frames = parse_frames(args.frames or "::1", clip.frames)
         if len(frames) > 400:
             raise ValueError(f"{len(frames)} frames is too many for one sheet; use a STEP")
@@ -202,7 +202,7 @@ def run(args: argparse.Namespace) -> int:
         )
         print(f"{args.output}: {len(frames)} frames of {args.motion}")
     elif args.motion:
-        motion = read_motion(args.motion, scale=_scale(args.scale))
+        motion = read_motion(args.motion, scale=resolve_scale(args.scale))
         frames = parse_frames(args.frames or "::1", len(motion["frames"]))
         if len(frames) > 400:
             raise ValueError(f"{len(frames)} frames is too many for one sheet; use a STEP")

@@ -31,13 +31,6 @@ def register(sub: Any) -> None:
     p.set_defaults(run=run)
 
 
-def _scale(s: str) -> float:
-    try:
-        return resolve_scale(float(s))
-    except ValueError:
-        return resolve_scale(s)
-
-
 def summary(path: str, scale: float = 1.0) -> dict[str, Any]:
     """The facts ``layeranim skeleton info`` prints."""
     sk = load_skeleton(path, scale=scale)
@@ -69,7 +62,7 @@ def _depths(sk: Any) -> list[int]:
 
 
 def run(args: argparse.Namespace) -> int:
-    scale = _scale(args.scale)
+    scale = resolve_scale(args.scale)
     if args.skeleton_command == "convert":
         save_skeleton(load_skeleton(args.file, scale=scale), args.out)
         print(f"wrote {args.out}")

@@ -7,6 +7,7 @@ import argparse
 from typing import Any
 
 from layeranim_rs.io import load_mesh
+from layeranim_rs.motion import resolve_scale
 
 
 def register(sub: Any) -> None:
@@ -56,7 +57,7 @@ def run(args: argparse.Namespace) -> int:
         session = Session(
             mode="view",
             layers=layers,
-            motion=read_motion(args.motion, scale=_scale(args.scale)),
+            motion=read_motion(args.motion, scale=resolve_scale(args.scale)),
             size=parse_size(args.size),
         )
     return serve(session, port=args.port, open_browser=not args.no_browser)
@@ -75,7 +76,7 @@ def _bundle_session(args: argparse.Namespace) -> Any:
     from layeranim_rs.web.server import Session
 
     model = from_bundle(load_bundle(args.mesh), args.mesh)
-    motion = model.prepare_motion(load_motion(args.motion, scale=_scale(args.scale)))
+    motion = model.prepare_motion(load_motion(args.motion, scale=resolve_scale(args.scale)))
     deformer = model.control_deformer()
 
     def control(f: int) -> np.ndarray:
@@ -93,10 +94,3 @@ def _bundle_session(args: argparse.Namespace) -> Any:
         animate={"control": control, "high-res": highres},
         size=parse_size(args.size),
     )
-
-
-def _scale(text: str) -> float | str:
-    try:
-        return float(text)
-    except ValueError:
-        return text

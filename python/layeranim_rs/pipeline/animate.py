@@ -8,8 +8,6 @@ import os
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from layeranim_rs.pipeline.layered import LayeredModel
 
 FORMATS = ("obj", "pc2", "glb", "usd")
@@ -79,7 +77,7 @@ def export_animation(
         )
         return [obj, pc2]
     if fmt == "glb":
-        export_glb(out, mesh, np.stack(list(gen())), fps=fps, texture=texture, progress=progress)
+        export_glb(out, mesh, gen(), fps=fps, texture=texture, progress=progress)
         return [out]
     from layeranim_rs.io.usd_export import export_usd
 

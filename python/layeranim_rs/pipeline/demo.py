@@ -147,7 +147,7 @@ def run_demo(
             "watertight": topo["watertight"],
         },
         control={"vertices": model.control.n_vertices, "faces": model.control.n_faces},
-        bindings={k: v for k, v in rep.items()},
+        bindings=rep,
         outputs={
             "recording": str(rec_path),
             "high-res mesh": str(out / "highres.ply"),
