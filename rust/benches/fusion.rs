@@ -90,7 +90,7 @@ fn main() {
     }
     let ti = t0.elapsed().as_secs_f64();
     let t1 = Instant::now();
-    let mesh = vol.extract_mesh(0.0).unwrap();
+    let mesh = vol.extract_mesh(0.0, 16).unwrap();
     let te = t1.elapsed().as_secs_f64();
     let st = vol.stats();
     let rms = (mesh

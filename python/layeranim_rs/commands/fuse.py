@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from typing import Any
 
@@ -49,11 +50,24 @@ def register(sub: Any) -> None:
     p.add_argument(
         "--min-weight", type=float, default=0.0, help="weight a voxel needs to count (default 0)"
     )
+    p.add_argument(
+        "--min-piece-faces",
+        type=int,
+        default=16,
+        metavar="N",
+        help="drop pieces of fewer than N faces, voxel-scale noise (default 16; 0 keeps all)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.min_piece_faces < 0:
+        print(
+            f"layeranim fuse: --min-piece-faces must be ≥ 0, got {args.min_piece_faces}",
+            file=sys.stderr,
+        )
+        return 2
     vol = Fusion(args.voxel_size, d_max=args.d_max, normal_agreement=args.normal_agreement)
     total = count_patches(args.inputs)
     t0 = time.perf_counter()
@@ -65,7 +79,7 @@ def run(args: argparse.Namespace) -> int:
             tris += mesh.n_faces
             bar.update()
     t1 = time.perf_counter()
-    out = vol.extract_mesh(min_weight=args.min_weight)
+    out = vol.extract_mesh(min_weight=args.min_weight, min_piece_faces=args.min_piece_faces)
     t2 = time.perf_counter()
     save_mesh(out, args.output)
     s = vol.stats()

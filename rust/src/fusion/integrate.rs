@@ -12,9 +12,12 @@
 //!    of its six offset corners `V_k ± d_max N_k`; the triangle is binned to every
 //!    8³ block that box touches.
 //! 3. Parallel over blocks (each block is written by one task only): the block's
-//!    triangles are visited in ascending order, every voxel centre in the box is
-//!    mapped by §2.1, and the voxel keeps the candidate `(d, n̂, w)` of smallest `|d|`
-//!    (first triangle on ties) — one candidate per voxel and patch.
+//!    triangles are visited in ascending order; the voxel centres in a conservative
+//!    prism around `NV(T)` (see [`Prep`]) are mapped by §2.1 — first those inside
+//!    the triangle seen along its prism axis, then, deferred, those in the margins,
+//!    each skipped when an exact distance bound shows it cannot beat the voxel's
+//!    best — and the voxel keeps the candidate `(d, n̂, w)` of smallest `|d|` (first
+//!    found on ties): one candidate per voxel and patch.
 //! 4. The candidate is fused with the voxel's state: when it agrees (proximity
 //!    `|d − d_s| ≤ d_max` and orientation `n̂·n̂_s ≥ cos θ_max`) by weighted average of
 //!    `d` and of the normal; when it disagrees the surface nearer the voxel (smaller
@@ -73,6 +76,10 @@ pub struct IntegrateReport {
     pub candidates: usize,
     /// blocks allocated by this patch
     pub new_blocks: usize,
+    /// voxel visits (centres tested against a triangle's prism)
+    pub visits: usize,
+    /// §2.1 solves (a visit that survived the distance bound)
+    pub solves: usize,
 }
 
 /// Per-vertex taper `#V`: 0 on boundary vertices (those of an edge with one face, or
@@ -240,21 +247,80 @@ fn taper_from(g: &EdgeGraph, vertices: &[[f32; 3]], length: f64) -> Vec<f32> {
 }
 
 /// A triangle prepared for the voxel loop.
+///
+/// The voxels visited are those of a conservative prism around `NV(T)` along a prism
+/// axis `u`, the mean of the (smoothed) vertex normals. With `N = λu + N⊥` (`λ ≤ 1`,
+/// `|N⊥| ≤ tilt = max_k |N_k⊥|` on the triangle, a convex combination), a point
+/// `P = S + dN` of `NV(T)` satisfies
+/// - `u·(P − V_a) ∈ [min_k u·(V_k − V_a) − d_max, max_k … + d_max]` (the u-slab);
+/// - seen along `u`, `P` lies within `reach = d_max·tilt` of the projected triangle:
+///   `m̂_e·(P − E) ≤ reach` for the outward in-plane normal `m̂_e` of every edge `e`;
+/// - when the face is not steep to `u`, the height `t = (P − V_a)·n₀/(u·n₀)` over the
+///   plane along `u` is `d (λ + N⊥·n̂₀/cos θ)`, so `|t| ≤ d_max (1 + tilt·tan θ)`.
+///
+/// No bound divides by the projected area, so noisy patches whose faces scatter
+/// (even fold over) at the voxel scale keep tight prisms.
 struct Prep {
     nv: NvTriangle,
     unit_n: DVec3,
-    /// dual basis of (e1, e2) in the plane: β = (q − V_a)·g1, γ = (q − V_a)·g2
+    /// orthogonal dual basis of (e1, e2) in the plane: β = (q − V_a)·g1, γ = (q − V_a)·g2
     g: [DVec3; 2],
-    /// how far below 0 the barycentrics (α, β, γ) of a voxel's projection onto the
-    /// plane may be for the voxel to lie in `NV(T)` (the vertex normals' tilt)
-    margin: [f64; 3],
     /// altitudes of the triangle onto the edges opposite `V_a, V_b, V_c`
     alt: [f64; 3],
-    /// the axis most parallel to the normal, iterated innermost from the slab
-    axis: usize,
+    /// the prism as linear constraints over voxel indices (see [`Rows`])
+    rows: Rows,
+    /// how far the edge constraints reach out beyond the triangle seen along `u`
+    reach: f64,
     w: [f64; 3],
     lo: [i64; 3],
     hi: [i64; 3],
+}
+
+/// A prism as at most 7 linear constraints over voxel indices `x` (centres `x·h`),
+/// iterated in columns along axis `k = ijk[2]`: row `[r0, ri, rj, rs]` has the value
+/// `v = r0 + ri·x_i + rj·x_j + rs·slack`, and bounds `x_k ≤ v` (the first `nu` rows),
+/// `x_k ≥ v` (the next `nl`), or requires `v ≥ 0` (the last `nf`, constraints
+/// without an `x_k` term). `slack` widens the edge constraints (`rs ≠ 0`).
+struct Rows {
+    ijk: [usize; 3],
+    row: [[f64; 4]; 7],
+    nu: u8,
+    nl: u8,
+    nf: u8,
+}
+
+impl Rows {
+    /// The constraints `g·(q − V_a) ≤ c0 + ms·slack` for `(g, c0, ms)` in `cons`.
+    fn new(k: usize, va: DVec3, h: f64, cons: &[(DVec3, f64, f64)]) -> Self {
+        let (i, j) = ((k + 1) % 3, (k + 2) % 3);
+        let mut by_kind = [[[0.0; 4]; 7]; 3];
+        let mut n = [0usize; 3];
+        for &(g, c0, ms) in cons.iter().take(7) {
+            let c = c0 + g.dot(va);
+            let gk = g[k] * h;
+            let (kind, row) = if gk == 0.0 {
+                (2, [c, -g[i] * h, -g[j] * h, ms])
+            } else {
+                let row = [c / gk, -g[i] * h / gk, -g[j] * h / gk, ms / gk];
+                (if gk > 0.0 { 0 } else { 1 }, row)
+            };
+            by_kind[kind][n[kind]] = row;
+            n[kind] += 1;
+        }
+        let mut row = [[0.0; 4]; 7];
+        let mut at = 0;
+        for kind in 0..3 {
+            row[at..at + n[kind]].copy_from_slice(&by_kind[kind][..n[kind]]);
+            at += n[kind];
+        }
+        Rows {
+            ijk: [i, j, k],
+            row,
+            nu: n[0] as u8,
+            nl: n[1] as u8,
+            nf: n[2] as u8,
+        }
+    }
 }
 
 #[derive(Clone, Copy)]
@@ -333,7 +399,7 @@ pub fn integrate_patch(
     // volumes fold; Jacobi-smoothing them over ~2 voxel lengths keeps the mapping
     // valid. The zero level (d = 0 on the triangles) does not depend on the normals.
     let iterations = if graph.median_edge > 0.0 {
-        ((2.0 * h / graph.median_edge).powi(2).round() as usize).min(64)
+        ((4.0 * h / graph.median_edge).powi(2).round() as usize).min(64)
     } else {
         0
     };
@@ -377,20 +443,64 @@ pub fn integrate_patch(
                 }
             }
             let unit_n = nv.n0 / l;
-            // The projection of P = S + dN onto the plane lies within d_max·tilt of S.
+            let mean = n[0] + n[1] + n[2];
+            let u = if mean.length_squared() > 1e-12 {
+                mean.normalize()
+            } else {
+                unit_n
+            };
             let tilt = n
                 .iter()
-                .map(|n| (n.length_squared() - n.dot(unit_n).powi(2)).max(0.0).sqrt())
+                .map(|n| (n.length_squared() - n.dot(u).powi(2)).max(0.0).sqrt())
                 .fold(0.0, f64::max);
-            let reach = dmax * tilt + 1e-9 * h;
+            let reach = dmax * tilt * (1.0 + 1e-9) + 1e-9 * h;
+            let cos = u.dot(unit_n);
+            let (tn, height) = if cos >= 0.5 {
+                let tan = (1.0 - cos * cos).max(0.0).sqrt() / cos;
+                (
+                    nv.n0 / u.dot(nv.n0),
+                    dmax * (1.0 + tilt * tan) * (1.0 + 1e-9) + 1e-9 * h,
+                )
+            } else {
+                (DVec3::ZERO, f64::INFINITY)
+            };
+            let ud = [0.0, u.dot(nv.e1), u.dot(nv.e2)];
+            let uslab = [
+                ud.iter().copied().fold(f64::INFINITY, f64::min) - dmax * (1.0 + 1e-9) - 1e-9 * h,
+                ud.iter().copied().fold(f64::NEG_INFINITY, f64::max)
+                    + dmax * (1.0 + 1e-9)
+                    + 1e-9 * h,
+            ];
+            // outward edge normals of the triangle seen along u
+            let side = u.dot(nv.n0);
+            let mut m = [DVec3::ZERO; 3];
+            let mut mc = [0.0; 3];
+            if side.abs() > 1e-9 * l {
+                let sgn = side.signum();
+                for (e, (from, dir)) in [
+                    (DVec3::ZERO, nv.e1),
+                    (nv.e1, nv.e2 - nv.e1),
+                    (nv.e2, -nv.e2),
+                ]
+                .into_iter()
+                .enumerate()
+                {
+                    let mm = dir.cross(u) * sgn;
+                    let ml = mm.length();
+                    if ml > 1e-12 * dir.length() && ml > 0.0 {
+                        m[e] = mm / ml;
+                        mc[e] = m[e].dot(from);
+                    }
+                }
+            }
             // bounding box of the (clipped) normal volume: the 6-point box ∩ the prism
             let tlo = p[0].min(p[1]).min(p[2]);
             let thi = p[0].max(p[1]).max(p[2]);
-            let slab = unit_n.abs() * dmax + DVec3::splat(reach);
+            let slab = u.abs() * dmax + DVec3::splat(reach);
             let lo = (lo.max(tlo - slab) / h).ceil();
             let hi = (hi.min(thi + slab) / h).floor();
             let l2 = l * l;
-            let abs_n = unit_n.abs();
+            let abs_n = u.abs();
             let axis = if abs_n.x >= abs_n.y && abs_n.x >= abs_n.z {
                 0
             } else if abs_n.y >= abs_n.z {
@@ -398,21 +508,32 @@ pub fn integrate_patch(
             } else {
                 2
             };
+            let mut cons = [(DVec3::ZERO, 0.0, 0.0); 7];
+            cons[0] = (u, uslab[1], 0.0);
+            cons[1] = (-u, -uslab[0], 0.0);
+            let mut nc = 2;
+            if tn != DVec3::ZERO {
+                cons[2] = (tn, height, 0.0);
+                cons[3] = (-tn, height, 0.0);
+                nc = 4;
+            }
+            for e in 0..3 {
+                if m[e] != DVec3::ZERO {
+                    cons[nc] = (m[e], mc[e], 1.0);
+                    nc += 1;
+                }
+            }
             Some(Prep {
                 nv,
                 unit_n,
                 g: [nv.e2.cross(nv.n0) / l2, nv.n0.cross(nv.e1) / l2],
-                margin: [
-                    reach * (nv.e2 - nv.e1).length() / l + 1e-6,
-                    reach * nv.e2.length() / l + 1e-6,
-                    reach * nv.e1.length() / l + 1e-6,
-                ],
                 alt: [
                     l / (nv.e2 - nv.e1).length(),
                     l / nv.e2.length(),
                     l / nv.e1.length(),
                 ],
-                axis,
+                rows: Rows::new(axis, nv.va, h, &cons[..nc]),
+                reach,
                 w,
                 lo: [lo.x as i64, lo.y as i64, lo.z as i64],
                 hi: [hi.x as i64, hi.y as i64, hi.z as i64],
@@ -470,94 +591,151 @@ pub fn integrate_patch(
     }
     // A block is kept only if some voxel of it receives a candidate; allocate
     // lazily: first compute candidates per task, then insert and merge.
-    let cands: Vec<(usize, Vec<(u16, Cand)>)> = tasks
+    type TaskOut = (usize, Vec<(u16, Cand)>, usize, usize);
+    let cands: Vec<TaskOut> = tasks
         .par_iter()
         .enumerate()
         .map(|(ti, &(_, key, s, e))| {
             let b = super::sparse_grid::key_block(key);
             let base = [b[0] * BLOCK, b[1] * BLOCK, b[2] * BLOCK];
             let mut best: Vec<Option<Cand>> = vec![None; BLOCK_VOXELS];
-            // two sweeps: first the triangles a voxel projects into (their root is
-            // usually the nearest and makes the bound tight), then all others
-            for sweep in 0..2 {
-                for &(_, t) in &pairs[s..e] {
-                    let p = preps[t as usize].as_ref().expect("binned triangles exist");
-                    let lo = [0, 1, 2].map(|k| p.lo[k].max(base[k]));
-                    let hi = [0, 1, 2].map(|k| p.hi[k].min(base[k] + BLOCK - 1));
-                    let k = p.axis;
-                    let (i, j) = ((k + 1) % 3, (k + 2) % 3);
-                    let nk = p.unit_n[k];
-                    let c0 = p.unit_n.dot(p.nv.va);
-                    for xi in lo[i]..=hi[i] {
-                        for xj in lo[j]..=hi[j] {
-                            // the slab |n·(q − V_a)| ≤ d_max along axis k
-                            let rest =
-                                c0 - p.unit_n[i] * (xi as f64 * h) - p.unit_n[j] * (xj as f64 * h);
-                            let (a, b) = ((rest - dmax) / (nk * h), (rest + dmax) / (nk * h));
-                            let kl = (a.min(b).ceil() as i64).max(lo[k]);
-                            let kh = (a.max(b).floor() as i64).min(hi[k]);
-                            for xk in kl..=kh {
-                                let mut c = [0i64; 3];
-                                c[i] = xi;
-                                c[j] = xj;
-                                c[k] = xk;
-                                let q =
-                                    DVec3::new(c[0] as f64 * h, c[1] as f64 * h, c[2] as f64 * h);
-                                let r = q - p.nv.va;
-                                let li =
-                                    local_index(c[0] - base[0], c[1] - base[1], c[2] - base[2]);
-                                let bound = best[li].map_or(dmax, |c| c.d.abs());
-                                let (bb, gg) = (r.dot(p.g[0]), r.dot(p.g[1]));
-                                let aa = 1.0 - bb - gg;
-                                if bb < -p.margin[1] || gg < -p.margin[2] || aa < -p.margin[0] {
-                                    continue;
-                                }
-                                let inside = bb >= 0.0 && gg >= 0.0 && aa >= 0.0;
-                                if inside != (sweep == 0) {
-                                    continue;
-                                }
-                                // exact: dist(q, T) ≤ |q − S| ≤ |d|, and dist(q, T) is at
-                                // least the plane distance and the in-plane distance to
-                                // the nearest violated edge line
-                                let pd = p.unit_n.dot(r);
-                                let out = (-aa * p.alt[0])
-                                    .max(-bb * p.alt[1])
-                                    .max(-gg * p.alt[2])
-                                    .max(0.0);
-                                if pd * pd + out * out > bound * bound {
-                                    continue;
-                                }
-                                let Some(c) = p.nv.map(q, bound, 1e-7) else {
-                                    continue;
-                                };
-                                if best[li].is_some_and(|b| c.d.abs() >= b.d.abs()) {
-                                    continue;
-                                }
-                                let g = c.gamma();
-                                let w = c.alpha * p.w[0] + c.beta * p.w[1] + g * p.w[2];
-                                let n = p.nv.na + p.nv.f1 * c.beta + p.nv.f2 * g;
-                                let nl = n.length();
-                                if nl.is_nan() || nl <= 0.0 {
-                                    continue;
-                                }
-                                best[li] = Some(Cand {
-                                    d: c.d,
-                                    w: w.max(0.0),
-                                    n: n / nl,
-                                });
+            let (mut visits, mut solves) = (0usize, 0usize);
+            // Two phases: first every triangle maps the voxels that lie inside its
+            // prism seen along its axis (that root is usually the nearest and makes the
+            // bound tight); the voxels in the margins are deferred, in order, and
+            // mapped after.
+            let mut deferred: Vec<(u32, u16)> = Vec::new();
+            let solve = |t: usize, li: usize, best: &mut [Option<Cand>], solves: &mut usize| {
+                let p = preps[t].as_ref().expect("binned triangles exist");
+                let x = [li % 8, (li / 8) % 8, li / 64];
+                let c = [0, 1, 2].map(|a| base[a] + x[a] as i64);
+                let q = DVec3::new(c[0] as f64, c[1] as f64, c[2] as f64) * h;
+                let r = q - p.nv.va;
+                let bound = match best[li] {
+                    None => dmax,
+                    Some(c) => {
+                        // exact: dist(q, T) ≤ |q − S| ≤ |d|, and dist(q, T) is at least
+                        // the plane distance and the in-plane distance to the nearest
+                        // violated edge line
+                        let bound = c.d.abs();
+                        let pd = p.unit_n.dot(r);
+                        let (bb, gg) = (r.dot(p.g[0]), r.dot(p.g[1]));
+                        let aa = 1.0 - bb - gg;
+                        let out = (-aa * p.alt[0])
+                            .max(-bb * p.alt[1])
+                            .max(-gg * p.alt[2])
+                            .max(0.0);
+                        if pd * pd + out * out > bound * bound {
+                            return;
+                        }
+                        bound
+                    }
+                };
+                *solves += 1;
+                let Some(c) = p.nv.map(q, bound, 1e-7) else {
+                    return;
+                };
+                if best[li].is_some_and(|b| c.d.abs() >= b.d.abs()) {
+                    return;
+                }
+                let g = c.gamma();
+                let w = c.alpha * p.w[0] + c.beta * p.w[1] + g * p.w[2];
+                let n = p.nv.na + p.nv.f1 * c.beta + p.nv.f2 * g;
+                let nl = n.length();
+                if nl.is_nan() || nl <= 0.0 {
+                    return;
+                }
+                best[li] = Some(Cand {
+                    d: c.d,
+                    w: w.max(0.0),
+                    n: n / nl,
+                });
+            };
+            for &(_, t) in &pairs[s..e] {
+                let p = preps[t as usize].as_ref().expect("binned triangles exist");
+                let lo = [0, 1, 2].map(|a| p.lo[a].max(base[a]));
+                let hi = [0, 1, 2].map(|a| p.hi[a].min(base[a] + BLOCK - 1));
+                let rows = &p.rows;
+                let [i, j, k] = rows.ijk;
+                let (nu, nl, nf) = (rows.nu as usize, rows.nl as usize, rows.nf as usize);
+                let (s0, s1) = (1e-9 * h, p.reach);
+                let (kl0, kh0) = (lo[k] as f64, hi[k] as f64);
+                for xi in lo[i]..=hi[i] {
+                    let xif = xi as f64;
+                    // each row at this x_i, for the inside (slack s0) and the margins (s1)
+                    let pre: [[f64; 2]; 7] = std::array::from_fn(|c| {
+                        let r = &rows.row[c];
+                        let v = r[0] + r[1] * xif;
+                        [v + r[3] * s0, v + r[3] * s1]
+                    });
+                    let mut seen = false;
+                    for xj in lo[j]..=hi[j] {
+                        let xjf = xj as f64;
+                        // the prism along this column as x_k ranges: [a0, b0] inside,
+                        // [a1, b1] with the margins
+                        let (mut a0, mut b0, mut a1, mut b1) = (kl0, kh0, kl0, kh0);
+                        for c in 0..nu {
+                            let d = rows.row[c][2] * xjf;
+                            b0 = b0.min(pre[c][0] + d);
+                            b1 = b1.min(pre[c][1] + d);
+                        }
+                        for c in nu..nu + nl {
+                            let d = rows.row[c][2] * xjf;
+                            a0 = a0.max(pre[c][0] + d);
+                            a1 = a1.max(pre[c][1] + d);
+                        }
+                        for c in nu + nl..nu + nl + nf {
+                            let d = rows.row[c][2] * xjf;
+                            if pre[c][0] + d < 0.0 {
+                                b0 = f64::NEG_INFINITY;
+                            }
+                            if pre[c][1] + d < 0.0 {
+                                b1 = f64::NEG_INFINITY;
+                            }
+                        }
+                        if !matches!(a1.partial_cmp(&b1), Some(Ordering::Less | Ordering::Equal)) {
+                            // the column ranges of a convex prism: past its far side
+                            if seen && nf == 0 && b1 < a1 - 1.0 {
+                                break;
+                            }
+                            continue;
+                        }
+                        seen = true;
+                        let (kl, kh) = (a1.ceil() as i64, b1.floor() as i64);
+                        visits += (kh - kl + 1).max(0) as usize;
+                        let mut x = [0i64; 3];
+                        x[i] = xi - base[i];
+                        x[j] = xj - base[j];
+                        for xk in kl..=kh {
+                            x[k] = xk - base[k];
+                            let li = local_index(x[0], x[1], x[2]);
+                            let xkf = xk as f64;
+                            if xkf >= a0 && xkf <= b0 {
+                                solve(t as usize, li, &mut best, &mut solves);
+                            } else {
+                                deferred.push((t, li as u16));
                             }
                         }
                     }
                 }
+            }
+            for &(t, li) in &deferred {
+                solve(t as usize, li as usize, &mut best, &mut solves);
             }
             let list: Vec<(u16, Cand)> = best
                 .iter()
                 .enumerate()
                 .filter_map(|(li, c)| c.filter(|c| c.w > 0.0).map(|c| (li as u16, c)))
                 .collect();
-            (ti, list)
+            (ti, list, visits, solves)
         })
-        .filter(|(_, l)| !l.is_empty())
+        .collect();
+    report.visits = cands.iter().map(|c| c.2).sum();
+    report.solves = cands.iter().map(|c| c.3).sum();
+    let cands: Vec<(usize, Vec<(u16, Cand)>)> = cands
+        .into_iter()
+        .filter(|c| !c.1.is_empty())
+        .map(|c| (c.0, c.1))
         .collect();
     report.candidates = cands.iter().map(|(_, l)| l.len()).sum();
     let mut task_of_block: Vec<u32> = Vec::new();

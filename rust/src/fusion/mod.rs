@@ -150,8 +150,12 @@ impl Fusion {
     }
 
     /// Polygonise the fused surface (SPEC §3 step 4): cubes whose eight corners all
-    /// have weight > `min_weight`. Errors explain why no surface came out.
-    pub fn extract_mesh(&self, min_weight: f64) -> Result<TriMesh> {
+    /// have weight > `min_weight`. Pieces (face-connected components) of fewer than
+    /// `min_piece_faces` faces are dropped unless every piece is that small: a lone
+    /// voxel whose fused sign disagrees with all its neighbours — noise at the voxel
+    /// scale — polygonises to a closed 8-face piece that no surface can be. Errors
+    /// explain why no surface came out.
+    pub fn extract_mesh(&self, min_weight: f64, min_piece_faces: usize) -> Result<TriMesh> {
         if !(min_weight >= 0.0 && min_weight.is_finite()) {
             return Err(Error::invalid(format!(
                 "min_weight must be a number ≥ 0, got {min_weight}"
@@ -200,7 +204,8 @@ impl Fusion {
                  min_weight"
             )));
         }
-        TriMesh::new(v, f)
+        let mesh = TriMesh::new(v, f)?;
+        drop_small_pieces(mesh, min_piece_faces)
     }
 
     /// Occupancy, memory and counts.
@@ -212,6 +217,26 @@ impl Fusion {
             d_max: self.d_max,
         }
     }
+}
+
+/// Drop the face-connected pieces of `mesh` with fewer than `min_faces` faces, unless
+/// that would drop them all.
+fn drop_small_pieces(mesh: TriMesh, min_faces: usize) -> Result<TriMesh> {
+    if min_faces <= 1 {
+        return Ok(mesh);
+    }
+    let topo = crate::mesh::Topology::new(mesh.n_vertices(), mesh.faces());
+    let mut size = vec![0usize; topo.components];
+    for &c in &topo.face_component {
+        size[c as usize] += 1;
+    }
+    if size.iter().all(|&n| n >= min_faces) || size.iter().all(|&n| n < min_faces) {
+        return Ok(mesh);
+    }
+    let keep: Vec<usize> = (0..mesh.n_faces())
+        .filter(|&f| size[topo.face_component[f] as usize] >= min_faces)
+        .collect();
+    mesh.select_faces(&keep, None)
 }
 
 #[cfg(test)]
@@ -292,7 +317,7 @@ mod tests {
             let (v, fc) = sphere_view(d, 48, 0.005);
             f.integrate(&v, &fc, None, None).unwrap();
         }
-        f.extract_mesh(0.0).unwrap()
+        f.extract_mesh(0.0, 0).unwrap()
     }
 
     #[test]
@@ -336,7 +361,7 @@ mod tests {
         let mut f = Fusion::new(0.05, None, 0.5).unwrap();
         let (v, fc) = sphere_view([0.0, 0.0, 1.0], 48, 0.0);
         f.integrate(&v, &fc, None, None).unwrap();
-        let m = f.extract_mesh(0.0).unwrap();
+        let m = f.extract_mesh(0.0, 0).unwrap();
         let t = Topology::new(m.n_vertices(), m.faces());
         assert_eq!(t.boundary_loops.len(), 1);
         assert!(
@@ -346,11 +371,46 @@ mod tests {
 
         let mut f = Fusion::new(10.0, None, 0.5).unwrap();
         f.integrate(&v, &fc, None, None).unwrap();
-        let e = f.extract_mesh(0.0).unwrap_err().to_string();
+        let e = f.extract_mesh(0.0, 0).unwrap_err().to_string();
         assert!(e.contains("exceeds the data's extent"), "{e}");
         assert!(Fusion::new(-1.0, None, 0.5).is_err());
         assert!(Fusion::new(1.0, None, 2.0).is_err());
         let mut f = Fusion::new(0.05, None, 0.5).unwrap();
         assert!(f.integrate(&v, &[[0, 1, 999_999]], None, None).is_err());
+    }
+
+    #[test]
+    fn small_pieces_are_dropped_unless_all_are_small() {
+        // a tetrahedron (4 faces) beside an octahedron (8 faces)
+        let mut v: Vec<[f32; 3]> = vec![[0., 0., 0.], [1., 0., 0.], [0., 1., 0.], [0., 0., 1.]];
+        let mut f: Vec<[u32; 3]> = vec![[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]];
+        let o = [
+            [3., 0., 0.],
+            [5., 0., 0.],
+            [4., -1., 0.],
+            [4., 1., 0.],
+            [4., 0., -1.],
+            [4., 0., 1.],
+        ];
+        v.extend(o);
+        for [a, b, c] in [
+            [0, 2, 5],
+            [2, 1, 5],
+            [1, 3, 5],
+            [3, 0, 5],
+            [2, 0, 4],
+            [1, 2, 4],
+            [3, 1, 4],
+            [0, 3, 4],
+        ] {
+            f.push([a + 4, b + 4, c + 4]);
+        }
+        let mesh = TriMesh::new(v, f).unwrap();
+        let kept = drop_small_pieces(mesh.clone(), 6).unwrap();
+        assert_eq!(kept.n_faces(), 8);
+        assert_eq!(kept.n_vertices(), 6);
+        assert_eq!(kept.vertices()[0], [3., 0., 0.]);
+        assert_eq!(drop_small_pieces(mesh.clone(), 100).unwrap().n_faces(), 12);
+        assert_eq!(drop_small_pieces(mesh, 0).unwrap().n_faces(), 12);
     }
 }

@@ -43,6 +43,10 @@ pub struct NvTriangle {
     pub n1: DVec3,
     /// `n2 = f1 × f2`
     pub n2: DVec3,
+    /// `(N_a·n0, N_a·n1, N_a·n2)`, the point-independent parts of the cubic
+    pub k: [f64; 3],
+    /// `|e1|₁ + |e2|₁`: the triangle's size for the round-trip tolerance
+    pub size: f64,
 }
 
 /// A point's coordinates in one triangle's normal volume: `P = α(V_a + d N_a) +
@@ -73,6 +77,7 @@ impl NvTriangle {
         let e2 = vc - va;
         let f1 = nb - na;
         let f2 = nc - na;
+        let (n0, n1, n2) = (e1.cross(e2), e1.cross(f2) + f1.cross(e2), f1.cross(f2));
         NvTriangle {
             va,
             e1,
@@ -80,9 +85,11 @@ impl NvTriangle {
             na,
             f1,
             f2,
-            n0: e1.cross(e2),
-            n1: e1.cross(f2) + f1.cross(e2),
-            n2: f1.cross(f2),
+            n0,
+            n1,
+            n2,
+            k: [na.dot(n0), na.dot(n1), na.dot(n2)],
+            size: e1.abs().element_sum() + e2.abs().element_sum(),
         }
     }
 
@@ -92,9 +99,9 @@ impl NvTriangle {
         let q = p - self.va;
         [
             q.dot(self.n0),
-            q.dot(self.n1) - self.na.dot(self.n0),
-            q.dot(self.n2) - self.na.dot(self.n1),
-            -self.na.dot(self.n2),
+            q.dot(self.n1) - self.k[0],
+            q.dot(self.n2) - self.k[1],
+            -self.k[2],
         ]
     }
 
@@ -133,7 +140,22 @@ impl NvTriangle {
     pub fn map(&self, p: DVec3, window: f64, eps: f64) -> Option<NvCoord> {
         let c = self.cubic(p);
         let mut roots = [0.0f64; 3];
-        let n = real_roots_in(c, -window, window, &mut roots);
+        let w = window;
+        // Fast path: |g'| ≥ |c1| − (2|c2| + 3|c3|w)w > 0 on the window, so g is monotone
+        // there and has one root at most, bracketed by the window's ends.
+        let n = if c[1].abs() > (2.0 * c[2].abs() + 3.0 * c[3].abs() * w) * w {
+            let (glo, ghi) = (eval(c, -w), eval(c, w));
+            if glo == 0.0 || ghi == 0.0 {
+                real_roots_in(c, -w, w, &mut roots)
+            } else if (glo < 0.0) == (ghi < 0.0) {
+                return None;
+            } else {
+                roots[0] = polish(c, -w, w, glo, (-c[0] / c[1]).clamp(-w, w));
+                1
+            }
+        } else {
+            real_roots_in(c, -w, w, &mut roots)
+        };
         let mut best: Option<NvCoord> = None;
         for &d in &roots[..n] {
             if let Some(b) = &best {
@@ -147,8 +169,9 @@ impl NvTriangle {
                     let c = NvCoord { alpha, beta, d };
                     // where converging normals collapse T(d) (their focal point) g(d)
                     // vanishes without P lying in T(d): accept only roots that give P back
-                    let scale = self.e1.length() + self.e2.length() + (p - self.va).length();
-                    if (self.point(c) - p).length() <= 1e-9 * scale {
+                    // (sizes in the L1 norm: within √3 of the Euclidean ones, no sqrt)
+                    let tol = 1e-9 * (self.size + (p - self.va).abs().element_sum());
+                    if (self.point(c) - p).length_squared() <= tol * tol {
                         best = Some(c);
                     }
                 }
@@ -195,10 +218,12 @@ fn quadratic_roots(a: f64, b: f64, c: f64, out: &mut [f64; 2]) -> usize {
 }
 
 /// Solve on a bracket `[lo, hi]` where `g(lo)` and `g(hi)` differ in sign and `g` is
-/// monotone: safeguarded Newton, falling back to bisection.
+/// monotone: safeguarded Newton from `start`, falling back to bisection. Stops when
+/// a step is below 1e-14 of the bracket (the next would change `x` by its square).
 #[inline]
-fn polish(c: [f64; 4], mut lo: f64, mut hi: f64, mut glo: f64) -> f64 {
-    let mut x = 0.5 * (lo + hi);
+fn polish(c: [f64; 4], mut lo: f64, mut hi: f64, mut glo: f64, start: f64) -> f64 {
+    let mut x = start;
+    let tol = 1e-14 * (hi - lo);
     for _ in 0..100 {
         let gx = eval(c, x);
         if gx == 0.0 {
@@ -215,7 +240,8 @@ fn polish(c: [f64; 4], mut lo: f64, mut hi: f64, mut glo: f64) -> f64 {
         if !(nx > lo && nx < hi && nx.is_finite()) {
             nx = 0.5 * (lo + hi);
         }
-        if (nx - x).abs() <= 4.0 * f64::EPSILON * x.abs().max(f64::MIN_POSITIVE) || hi - lo == 0.0 {
+        let step = (nx - x).abs();
+        if step <= tol || step <= 4.0 * f64::EPSILON * x.abs() || hi - lo == 0.0 {
             return nx;
         }
         if nx == lo || nx == hi {
@@ -266,7 +292,7 @@ pub fn real_roots_in(c: [f64; 4], lo: f64, hi: f64, out: &mut [f64; 3]) -> usize
         if gb == 0.0 {
             push(b, out);
         } else if ga != 0.0 && (ga < 0.0) != (gb < 0.0) {
-            let r = polish(c, a, b, ga);
+            let r = polish(c, a, b, ga, 0.5 * (a + b));
             push(r, out);
         } else if b < hi && gb.abs() <= tol {
             // a double root touching zero at a critical point

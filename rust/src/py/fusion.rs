@@ -109,15 +109,26 @@ impl PyFusion {
         d.set_item("skipped_triangles", rep.skipped_triangles)?;
         d.set_item("candidates", rep.candidates)?;
         d.set_item("new_blocks", rep.new_blocks)?;
+        d.set_item("visits", rep.visits)?;
+        d.set_item("solves", rep.solves)?;
         Ok(d)
     }
 
-    /// extract_mesh(min_weight=0.0) -> TriMesh: sparse Marching Cubes of the fused
-    /// zero level over cubes whose 8 corners all have weight > min_weight.
-    #[pyo3(signature = (min_weight=0.0))]
-    fn extract_mesh(&self, py: Python<'_>, min_weight: f64) -> PyResult<PyTriMesh> {
+    /// extract_mesh(min_weight=0.0, min_piece_faces=16) -> TriMesh: sparse Marching
+    /// Cubes of the fused zero level over cubes whose 8 corners all have weight >
+    /// min_weight; pieces of fewer than min_piece_faces faces (voxel-scale noise) are
+    /// dropped unless every piece is that small (0 keeps all).
+    #[pyo3(signature = (min_weight=0.0, min_piece_faces=16))]
+    fn extract_mesh(
+        &self,
+        py: Python<'_>,
+        min_weight: f64,
+        min_piece_faces: usize,
+    ) -> PyResult<PyTriMesh> {
         let inner = &self.inner;
-        Ok(PyTriMesh::wrap(run(py, || inner.extract_mesh(min_weight))?))
+        Ok(PyTriMesh::wrap(run(py, || {
+            inner.extract_mesh(min_weight, min_piece_faces)
+        })?))
     }
 
     /// stats() -> dict: voxels, observed_voxels, blocks, bytes, bytes_per_voxel,
