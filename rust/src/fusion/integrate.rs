@@ -332,11 +332,7 @@ struct Cand {
 
 /// Integrate one patch into `grid` (SPEC §3 steps 1–2). Deterministic for any
 /// thread count.
-pub fn integrate_patch(
-    grid: &mut SparseGrid,
-    params: &FusionParams,
-    patch: &Patch<'_>,
-) -> Result<IntegrateReport> {
+fn validate(params: &FusionParams, patch: &Patch<'_>) -> Result<()> {
     let (vs, fs) = (patch.vertices, patch.faces);
     let h = params.voxel_size;
     let dmax = params.d_max;
@@ -384,20 +380,22 @@ pub fn integrate_patch(
             row,
         });
     }
-    let mut report = IntegrateReport {
-        triangles: fs.len(),
-        ..Default::default()
-    };
-    if fs.is_empty() {
-        return Ok(report);
-    }
+    Ok(())
+}
 
+/// The patch's vertex normals at the voxel scale `#V × 3` and vertex weights `#V`
+/// (`1/σ²` × confidence × boundary taper).
+fn normals_and_weights(params: &FusionParams, patch: &Patch<'_>) -> (Vec<[f32; 3]>, Vec<f64>) {
+    let (vs, fs) = (patch.vertices, patch.faces);
+    let h = params.voxel_size;
     let (normals, _) = vertex_normals(vs, fs);
     let graph = EdgeGraph::build(vs.len(), fs, Some(vs));
     // Beyond the paper: normals at the voxel scale. Eq. 1 normals of a patch sampled
     // much finer than the voxels are as noisy as its samples, and their normal
-    // volumes fold; Jacobi-smoothing them over ~2 voxel lengths keeps the mapping
-    // valid. The zero level (d = 0 on the triangles) does not depend on the normals.
+    // volumes fold; Jacobi-smoothing them over a few voxel lengths ((4h/edge)² steps)
+    // keeps the mapping valid, and makes the three normals of a triangle agree so its
+    // prism (see Prep) stays tight. The zero level (d = 0 on the triangles) does not
+    // depend on the normals.
     let iterations = if graph.median_edge > 0.0 {
         ((4.0 * h / graph.median_edge).powi(2).round() as usize).min(64)
     } else {
@@ -408,6 +406,28 @@ pub fn integrate_patch(
     let vw: Vec<f64> = (0..vs.len())
         .map(|v| patch.weight * taper[v] as f64 * patch.confidence.map_or(1.0, |c| c[v] as f64))
         .collect();
+    (normals, vw)
+}
+
+/// Integrate one patch into `grid` (SPEC §3 steps 1–2). Deterministic for any
+/// thread count.
+pub fn integrate_patch(
+    grid: &mut SparseGrid,
+    params: &FusionParams,
+    patch: &Patch<'_>,
+) -> Result<IntegrateReport> {
+    let (vs, fs) = (patch.vertices, patch.faces);
+    let h = params.voxel_size;
+    let dmax = params.d_max;
+    validate(params, patch)?;
+    let mut report = IntegrateReport {
+        triangles: fs.len(),
+        ..Default::default()
+    };
+    if fs.is_empty() {
+        return Ok(report);
+    }
+    let (normals, vw) = normals_and_weights(params, patch);
 
     // 1. prepare triangles (None = skipped)
     let preps: Vec<Option<Prep>> = fs
@@ -795,6 +815,120 @@ fn fuse_voxel(v: &mut Voxel, c: Cand, dmax: f64, cos_max: f64) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Every voxel's candidate by brute force: all triangles, every voxel centre of
+    /// the 6-point box, no culling — what the prisms and bounds must reproduce.
+    fn brute_force(params: &FusionParams, patch: &Patch<'_>) -> Vec<([i64; 3], f64)> {
+        let (h, dmax) = (params.voxel_size, params.d_max);
+        let (normals, vw) = normals_and_weights(params, patch);
+        let mut best: std::collections::BTreeMap<[i64; 3], (f64, f64)> = Default::default();
+        for f in patch.faces {
+            let p = f.map(|i| dv(patch.vertices[i as usize]));
+            let n = f.map(|i| dv(normals[i as usize]));
+            let w = f.map(|i| vw[i as usize]);
+            if n.iter().any(|n| n.length_squared() < 0.25) || w.iter().all(|&w| w <= 0.0) {
+                continue;
+            }
+            let nv = NvTriangle::new(p[0], p[1], p[2], n[0], n[1], n[2]);
+            if !(nv.n0.length() > 0.0) {
+                continue;
+            }
+            let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
+            for k in 0..3 {
+                for s in [-dmax, dmax] {
+                    lo = lo.min(p[k] + n[k] * s);
+                    hi = hi.max(p[k] + n[k] * s);
+                }
+            }
+            let (lo, hi) = ((lo / h).ceil(), (hi / h).floor());
+            for z in lo.z as i64..=hi.z as i64 {
+                for y in lo.y as i64..=hi.y as i64 {
+                    for x in lo.x as i64..=hi.x as i64 {
+                        let q = DVec3::new(x as f64, y as f64, z as f64) * h;
+                        let Some(c) = nv.map(q, dmax, 1e-7) else {
+                            continue;
+                        };
+                        let g = c.gamma();
+                        let wt = c.alpha * w[0] + c.beta * w[1] + g * w[2];
+                        let e = best.entry([x, y, z]).or_insert((f64::INFINITY, 0.0));
+                        if c.d.abs() < e.0.abs() {
+                            *e = (c.d, wt);
+                        }
+                    }
+                }
+            }
+        }
+        best.into_iter()
+            .filter(|(_, (_, w))| *w > 0.0)
+            .map(|(k, (d, _))| (k, d))
+            .collect()
+    }
+
+    #[test]
+    fn culled_prisms_find_exactly_the_brute_force_candidates() {
+        // noisy, curved, finely sampled patches (faces scatter, some fold over) at
+        // two voxel sizes; one patch into an empty grid stores its candidates as-is
+        let mut s = 0x2545_f491_4f6c_dd1du64;
+        let mut rnd = move || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for (n, noise, h) in [(24usize, 0.02, 0.05), (30, 0.06, 0.04), (16, 0.0, 0.1)] {
+            let mut v = Vec::new();
+            for j in 0..n {
+                for i in 0..n {
+                    let (x, y) = (
+                        i as f64 / (n - 1) as f64 - 0.5,
+                        j as f64 / (n - 1) as f64 - 0.5,
+                    );
+                    let z = 0.6 * (x * x + y * y) + 0.3 * x * y + noise * rnd();
+                    v.push([x as f32, y as f32, z as f32]);
+                }
+            }
+            let mut f = Vec::new();
+            for j in 0..n as u32 - 1 {
+                for i in 0..n as u32 - 1 {
+                    let a = j * n as u32 + i;
+                    f.push([a, a + 1, a + n as u32 + 1]);
+                    f.push([a, a + n as u32 + 1, a + n as u32]);
+                }
+            }
+            let params = FusionParams {
+                voxel_size: h,
+                d_max: 4.0 * h,
+                cos_max: 0.5,
+                taper: 2.0 * h,
+            };
+            let patch = Patch {
+                vertices: &v,
+                faces: &f,
+                weight: 1.0,
+                confidence: None,
+            };
+            let want = brute_force(&params, &patch);
+            let mut grid = SparseGrid::new();
+            integrate_patch(&mut grid, &params, &patch).unwrap();
+            let mut got = Vec::new();
+            for (key, block) in grid.keys().iter().zip(grid.blocks()) {
+                let b = super::super::sparse_grid::key_block(*key);
+                for (li, vox) in block.iter().enumerate() {
+                    if vox.w > 0.0 {
+                        let c = [li % 8, (li / 8) % 8, li / 64];
+                        got.push(([0, 1, 2].map(|a| b[a] * BLOCK + c[a] as i64), vox.d as f64));
+                    }
+                }
+            }
+            got.sort_by(|a, b| a.0.cmp(&b.0));
+            assert!(want.len() > 500, "{}", want.len());
+            assert_eq!(got.len(), want.len(), "n {n} noise {noise}");
+            for ((ka, da), (kb, db)) in got.iter().zip(&want) {
+                assert_eq!(ka, kb);
+                assert!((da - db).abs() <= 1e-6 * h, "{ka:?}: {da} vs {db}");
+            }
+        }
+    }
 
     #[test]
     fn taper_is_zero_on_the_boundary_and_one_inside() {
