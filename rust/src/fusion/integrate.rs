@@ -830,7 +830,7 @@ mod tests {
                 continue;
             }
             let nv = NvTriangle::new(p[0], p[1], p[2], n[0], n[1], n[2]);
-            if !(nv.n0.length() > 0.0) {
+            if nv.n0.length() <= 0.0 || nv.n0.length().is_nan() {
                 continue;
             }
             let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
@@ -920,7 +920,7 @@ mod tests {
                     }
                 }
             }
-            got.sort_by(|a, b| a.0.cmp(&b.0));
+            got.sort_by_key(|a| a.0);
             assert!(want.len() > 500, "{}", want.len());
             assert_eq!(got.len(), want.len(), "n {n} noise {noise}");
             for ((ka, da), (kb, db)) in got.iter().zip(&want) {
