@@ -301,7 +301,8 @@ impl Rows {
             let (kind, row) = if gk == 0.0 {
                 (2, [c, -g[i] * h, -g[j] * h, ms])
             } else {
-                let row = [c / gk, -g[i] * h / gk, -g[j] * h / gk, ms / gk];
+                let inv = 1.0 / gk;
+                let row = [c * inv, -g[i] * h * inv, -g[j] * h * inv, ms * inv];
                 (if gk > 0.0 { 0 } else { 1 }, row)
             };
             by_kind[kind][n[kind]] = row;

@@ -171,8 +171,9 @@ impl Topology {
             for &v in f {
                 usedv[v as usize] = true;
             }
-            let r0 = root(&mut parent, f[0]);
             for &v in &f[1..] {
+                // (the root of f[0] again: the previous union may have moved it)
+                let r0 = root(&mut parent, f[0]);
                 let r = root(&mut parent, v);
                 if r != r0 {
                     let (a, b) = (r0.min(r), r0.max(r));
@@ -237,6 +238,14 @@ mod tests {
     fn three_faces_on_one_edge_are_non_manifold() {
         let t = Topology::new(5, &[[0, 1, 2], [1, 0, 3], [0, 1, 4]]);
         assert_eq!(t.non_manifold_edges, vec![[0, 1]]);
+    }
+
+    #[test]
+    fn a_face_joining_three_pieces_makes_one() {
+        // the union of 2 with 1 moves 2's root; joining 0 must not cut 1 off again
+        let t = Topology::new(5, &[[2, 1, 0], [1, 3, 4]]);
+        assert_eq!(t.components, 1);
+        assert_eq!(t.face_component, vec![0, 0]);
     }
 
     #[test]
