@@ -164,6 +164,31 @@ def test_unobserved_regions_stay_open():
     assert m.vertices[:, 2].min() >= lowest - H, "no surface invented where nothing was seen"
 
 
+def test_pieces_smaller_than_min_piece_faces_are_dropped_and_can_be_kept():
+    # a closed sphere, and a stray scrap of 3×3 voxels far from it (as voxel-scale
+    # noise leaves): the scrap polygonises to a piece of a few faces
+    vol = la.Fusion(H)
+    for p in views(sdf_sphere, 24, 32, 1.15, seed=3):
+        vol.integrate(p, sigma=SIGMA)
+    g = np.linspace(0.0, 3 * H, 10)
+    x, y = np.meshgrid(g + 3.013, g + 0.013)
+    v = np.stack([x.ravel(), y.ravel(), np.full(100, 0.011)], 1).astype(np.float32)
+    f = [[a, a + 1, a + 11] for a in range(89) if a % 10 < 9]
+    f += [[a, a + 11, a + 10] for a in range(89) if a % 10 < 9]
+    vol.integrate((v, np.array(f, np.uint32)), sigma=SIGMA)
+    every = vol.extract_mesh(min_piece_faces=0)
+    pieces = np.bincount(every.topology()["face_component"])
+    assert len(pieces) == 2 and pieces.min() < 16
+    kept = vol.extract_mesh()
+    t = kept.topology()
+    assert t["components"] == 1 and t["watertight"]
+    assert kept.n_faces == pieces.max()
+    # a mesh made only of small pieces is kept whole rather than emptied
+    assert vol.extract_mesh(min_piece_faces=10**9).n_faces == every.n_faces
+    with pytest.raises((OverflowError, ValueError, TypeError)):
+        vol.extract_mesh(min_piece_faces=-1)
+
+
 _DETERMINISM = """
 import hashlib, sys
 sys.path.insert(0, {root!r})
