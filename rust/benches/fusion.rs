@@ -90,8 +90,11 @@ fn main() {
     }
     let ti = t0.elapsed().as_secs_f64();
     let t1 = Instant::now();
-    let mesh = vol.extract_mesh(0.0, 16).unwrap();
+    let all = vol.extract_mesh(0.0, 0).unwrap();
     let te = t1.elapsed().as_secs_f64();
+    let t1 = Instant::now();
+    let mesh = vol.extract_mesh(0.0, 16).unwrap();
+    let tf = t1.elapsed().as_secs_f64();
     let st = vol.stats();
     let rms = (mesh
         .vertices()
@@ -111,8 +114,12 @@ fn main() {
     );
     println!(
         "| sparse MC, {} triangles | {te:.3} s | {:.2} M tri/s |",
-        mesh.n_faces(),
-        mesh.n_faces() as f64 / te / 1e6
+        all.n_faces(),
+        all.n_faces() as f64 / te / 1e6
+    );
+    println!(
+        "| sparse MC + drop pieces < 16 faces ({} faces dropped) | {tf:.3} s | |",
+        all.n_faces() - mesh.n_faces()
     );
     println!("| decimate to {} faces | {td:.3} s | |", dec.n_faces());
     println!(
