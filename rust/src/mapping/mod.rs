@@ -5,6 +5,7 @@
 pub mod diagnostic;
 pub mod point_to_line;
 pub mod point_to_surface;
+mod seam_blend;
 
 pub use diagnostic::{face_colours, triangle_colour};
 pub use point_to_line::{BindReport, Constraint, Pair, SkeletonBinding, Term};

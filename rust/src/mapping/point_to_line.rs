@@ -46,6 +46,8 @@ use crate::mesh::TriMesh;
 use crate::skeleton::{rest_world, skeleton_size, Frame, JointPlanes, Skeleton};
 use crate::spatial::AabbTree;
 
+use super::seam_blend::{seam_weights, Neighbours};
+
 /// A user constraint plane: vertices on its positive side (`normal·(P − point) > 0`)
 /// may not attach to the `forbidden` segments (the paper's manual shoulder planes).
 #[derive(Debug, Clone, PartialEq)]
@@ -121,6 +123,14 @@ pub struct BindReport {
     pub joints_outside: Vec<usize>,
     /// segments (child joint indices) with both joints outside the mesh: never attached
     pub outside_segments: Vec<usize>,
+    /// vertices blending the segments of a nearby seam (see [`BindReport::seam_edges`])
+    pub seam_blended: usize,
+    /// vertices moved to another segment by the mesh regularisation (a vertex whose
+    /// segment shares no joint with its neighbours' segments takes a candidate that does)
+    pub regularised: usize,
+    /// mesh edges whose two vertices are attached to segments sharing no joint (after
+    /// the regularisation): the seams the deformation blends across
+    pub seam_edges: usize,
     /// #J: number of vertices attached to the segment ending at each joint (0 for the root)
     pub per_segment: Vec<usize>,
 }
@@ -186,9 +196,42 @@ struct Segment {
     prox: usize,
     dist: std::ops::Range<usize>,
     a: DVec3,
+    b: DVec3,
     s: DVec3,
     len: f64,
+    depth: usize,
 }
+
+/// The segment chosen for a vertex.
+#[derive(Clone, Copy, Default)]
+struct Choice {
+    /// index into the bind's segment list
+    seg: usize,
+    bracketed: bool,
+    occluded: bool,
+    constrained: bool,
+    unconstrained: bool,
+}
+
+/// A segment a vertex may take in the regularisation, with its unary cost.
+#[derive(Clone, Copy)]
+struct Cand {
+    seg: usize,
+    cost: f64,
+    bracketed: bool,
+}
+
+/// At most this many alternatives per vertex enter the regularisation.
+const MAX_ALTERNATIVES: usize = 8;
+/// Cost of one mesh edge joining two segments that share no joint (regularisation).
+const CONFLICT_COST: f64 = 1.0;
+/// Regularisation cost per level of the skeleton hierarchy (segment depth): between
+/// near-equal candidates an ambiguous vertex stays with the segment nearer the root.
+const TRUNK_BIAS: f64 = 0.05;
+/// Blend radius around seams in units of the vertex's distance to its segment.
+const SEAM_WIDTH: f64 = 1.0;
+/// Sweeps of the regularisation at most (it stops when nothing changes).
+const MAX_SWEEPS: usize = 50;
 
 impl SkeletonBinding {
     /// Bind the control mesh `control` (#V vertices) to `skeleton` at its rest pose.
@@ -254,8 +297,18 @@ impl SkeletonBinding {
                 prox,
                 dist,
                 a,
+                b: a + d,
                 s: d / len,
                 len,
+                depth: {
+                    let mut k = 0;
+                    let mut j = c;
+                    while let Some(q) = skeleton.parent(j) {
+                        k += 1;
+                        j = q;
+                    }
+                    k
+                },
             });
         }
         if segments.is_empty() {
@@ -334,11 +387,15 @@ impl SkeletonBinding {
             constrained: bool,
             unconstrained: bool,
             oblique: usize,
+            branch_blended: bool,
+            seam_blended: bool,
         }
         let frames = &rest.frames;
-        let attach = |v: usize| -> Out {
+        // `scale[k]`: the factor segment `k`'s distances are ranked by (1 / its radius)
+        let choose = |v: usize, scale: &[f64], collect: bool| -> (Choice, Vec<Cand>) {
             let p = dv(verts[v]);
-            let mut out = Out::default();
+            let mut out = Choice::default();
+            let mut alts = Vec::new();
             let allowed = |seg: &Segment| {
                 constraints.iter().all(|c| {
                     v3(c.normal).dot(p - v3(c.point)) <= 0.0 || !c.forbidden.contains(&seg.child)
@@ -358,13 +415,13 @@ impl SkeletonBinding {
                         .clone()
                         .all(|kd| frames[kd].side(p.to_array()) <= eps);
                 let (d, _) = segment_distance(p, seg.a, seg.s, seg.len);
-                cands.push((br, d, k));
+                cands.push((br, d * scale[k], k));
             }
             if !any_allowed {
                 out.unconstrained = true;
                 for (k, seg) in segments.iter().enumerate() {
                     let (d, _) = segment_distance(p, seg.a, seg.s, seg.len);
-                    cands.push((false, d, k));
+                    cands.push((false, d * scale[k], k));
                 }
             }
             cands.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.2.cmp(&b.2)));
@@ -374,14 +431,12 @@ impl SkeletonBinding {
                 let Some(tree) = &tree else { return true };
                 let seg = &segments[k];
                 let (_, foot) = segment_distance(p, seg.a, seg.s, seg.len);
-                [foot].iter().all(|&q| {
-                    let d = (q - p).length();
-                    if d <= 1e-6 * size {
-                        return true;
-                    }
-                    let dir = q - p;
-                    tree.ray(p + 1e-3 * dir, dir, 1.0 - 2e-3).is_none()
-                })
+                let d = (foot - p).length();
+                if d <= 1e-6 * size {
+                    return true;
+                }
+                let dir = foot - p;
+                tree.ray(p + 1e-3 * dir, dir, 1.0 - 2e-3).is_none()
             };
             // the nearest visible bracketing segment unless it is more than twice as far
             // as the nearest visible one (then that one, α clamped); none visible: the
@@ -394,15 +449,30 @@ impl SkeletonBinding {
                         break;
                     }
                 }
-                if !visible(c.2) {
+                if (pick.is_some() && !collect) || !visible(c.2) {
                     continue;
                 }
                 if nearest_visible.is_none() {
                     nearest_visible = Some(c);
                 }
-                if c.0 {
+                if collect && alts.len() < MAX_ALTERNATIVES {
+                    // unary cost of the regularisation: distance over the nearest visible
+                    // one, plus 1 when the planes do not bracket the vertex
+                    let near = nearest_visible.map_or(c.1, |n| n.1).max(eps);
+                    let cost = c.1 / near
+                        + if c.0 { 0.0 } else { 1.0 }
+                        + TRUNK_BIAS * segments[c.2].depth as f64;
+                    alts.push(Cand {
+                        seg: c.2,
+                        cost,
+                        bracketed: c.0,
+                    });
+                }
+                if c.0 && pick.is_none() {
                     pick = Some(c);
-                    break;
+                    if !collect {
+                        break;
+                    }
                 }
             }
             let (chosen, bracketed, occluded) = match (pick, nearest_visible) {
@@ -413,24 +483,108 @@ impl SkeletonBinding {
                     (c.2, c.0, true)
                 }
             };
-            out.occluded = occluded;
+            out.seg = chosen;
             out.bracketed = bracketed;
-            let seg = &segments[chosen];
-            out.segment = seg.child as u32;
-            let d0 = segment_distance(p, seg.a, seg.s, seg.len).0;
-            let dist: Vec<usize> = seg.dist.clone().collect();
-            let sides: Vec<f64> = dist
+            out.occluded = occluded;
+            if collect && !alts.iter().any(|a| a.seg == chosen) {
+                alts.push(Cand {
+                    seg: chosen,
+                    cost: 2.0,
+                    bracketed,
+                });
+            }
+            (out, alts)
+        };
+        let choose_all = |scale: &[f64], collect: bool| -> Vec<(Choice, Vec<Cand>)> {
+            (0..verts.len())
+                .into_par_iter()
+                .with_min_len(64)
+                .map(|v| choose(v, scale, collect))
+                .collect()
+        };
+        // Pass 1: nearest visible by plain distance; pass 2: distances in units of each
+        // segment's radius (the median distance of its pass-1 vertices), so that a thick
+        // torso keeps its flank against a thin limb whose bone is nearer.
+        let first = choose_all(&vec![1.0; segments.len()], false);
+        let scale = segment_scales(
+            &segments,
+            &first
                 .iter()
-                .map(|&kd| frames[kd].side(p.to_array()))
-                .collect();
-            let weights = branch_weights(&sides);
-            for (g, &kd) in dist.iter().enumerate() {
-                let (mut t, oblique) = map_term(p, &frames[seg.prox], &frames[kd], seg.s, seg.len);
-                out.oblique += oblique as usize;
-                t.pair = (first_pair[seg.child] + g) as u32;
-                t.weight = weights[g];
-                t.d0 = d0;
-                out.terms.push(t);
+                .map(|(c, _)| (c.seg, c.bracketed && !c.occluded))
+                .collect::<Vec<_>>(),
+            verts,
+        );
+        drop(first);
+        let (mut choices, alts): (Vec<Choice>, Vec<Vec<Cand>>) =
+            choose_all(&scale, true).into_iter().unzip();
+        let nb = Neighbours::new(verts.len(), control.faces());
+        let compat = compatibility(&segments, 1e-6 * size);
+        let ns = segments.len();
+        report.regularised = regularise(&nb, &compat, &alts, &mut choices);
+        // seam blending: around edges between segments that share no joint
+        let labels: Vec<usize> = choices.iter().map(|c| c.seg).collect();
+        let radius: Vec<f64> = (0..verts.len())
+            .map(|v| {
+                let seg = &segments[labels[v]];
+                SEAM_WIDTH * segment_distance(dv(verts[v]), seg.a, seg.s, seg.len).0
+            })
+            .collect();
+        let blend = seam_weights(verts, &nb, &labels, |a, b| compat[a * ns + b], &radius);
+        report.seam_edges = blend.seam_edges;
+        let attach = |v: usize| -> Out {
+            let p = dv(verts[v]);
+            let ch = choices[v];
+            let mut out = Out {
+                bracketed: ch.bracketed,
+                occluded: ch.occluded,
+                constrained: ch.constrained,
+                unconstrained: ch.unconstrained,
+                ..Default::default()
+            };
+            out.segment = segments[ch.seg].child as u32;
+            // the own segment first, then the seam blend's others that no constraint
+            // plane forbids here
+            let mut mix: Vec<(usize, f64)> = if blend.weights[v].is_empty() {
+                vec![(ch.seg, 1.0)]
+            } else {
+                blend.weights[v]
+                    .iter()
+                    .copied()
+                    .filter(|&(k, _)| {
+                        k == ch.seg
+                            || constraints.iter().all(|c| {
+                                v3(c.normal).dot(p - v3(c.point)) <= 0.0
+                                    || !c.forbidden.contains(&segments[k].child)
+                            })
+                    })
+                    .collect()
+            };
+            let total: f64 = mix.iter().map(|m| m.1).sum();
+            for m in &mut mix {
+                m.1 /= total;
+            }
+            out.seam_blended = mix.len() > 1;
+            for &(k, wk) in &mix {
+                let seg = &segments[k];
+                let d0 = segment_distance(p, seg.a, seg.s, seg.len).0;
+                let dist: Vec<usize> = seg.dist.clone().collect();
+                let sides: Vec<f64> = dist
+                    .iter()
+                    .map(|&kd| frames[kd].side(p.to_array()))
+                    .collect();
+                let weights = branch_weights(&sides);
+                for (g, &kd) in dist.iter().enumerate() {
+                    let (mut t, oblique) =
+                        map_term(p, &frames[seg.prox], &frames[kd], seg.s, seg.len);
+                    if k == ch.seg {
+                        out.oblique += oblique as usize;
+                        out.branch_blended |= dist.len() > 1;
+                    }
+                    t.pair = (first_pair[seg.child] + g) as u32;
+                    t.weight = wk * weights[g];
+                    t.d0 = d0;
+                    out.terms.push(t);
+                }
             }
             out
         };
@@ -450,7 +604,8 @@ impl SkeletonBinding {
             report.constrained += o.constrained as usize;
             report.unconstrained += o.unconstrained as usize;
             report.oblique += o.oblique;
-            report.branch_blended += (o.terms.len() > 1) as usize;
+            report.branch_blended += o.branch_blended as usize;
+            report.seam_blended += o.seam_blended as usize;
             report.per_segment[o.segment as usize] += 1;
             segment.push(o.segment);
             terms.extend(o.terms);
@@ -519,6 +674,116 @@ impl SkeletonBinding {
         self.size
     }
 }
+
+/// #S×#S: whether two segments meet at a joint (one's child joint is at the other's
+/// parent joint; coincident joints count as one; a segment meets itself), within `tol`.
+fn compatibility(segments: &[Segment], tol: f64) -> Vec<bool> {
+    let ns = segments.len();
+    let close = |a: DVec3, b: DVec3| (a - b).length() <= tol;
+    let mut compat = vec![false; ns * ns];
+    for (k, sk) in segments.iter().enumerate() {
+        for (l, sl) in segments.iter().enumerate() {
+            compat[k * ns + l] = k == l
+                || close(sk.b, sl.a)
+                || close(sl.b, sk.a)
+                || (close(sk.a, sl.a) && close(sk.b, sl.b));
+        }
+    }
+    compat
+}
+
+/// Mesh regularisation of the attachment (beyond the paper). Two vertices joined by a
+/// mesh edge should be attached to the same segment or to segments that meet at a joint
+/// (one's child joint is the other's parent joint; coincident joints count as one):
+/// only then does the edge cross a joint plane the deformation is seamless across.
+/// Iterated conditional modes over the vertices in index order (deterministic): each
+/// vertex takes, among its visible candidates `alts`, the one minimising
+/// `cost + CONFLICT_COST · (neighbours on segments sharing no joint with it)`; the total
+/// energy decreases strictly, so the sweeps end. Returns the number of vertices moved.
+fn regularise(
+    nb: &Neighbours,
+    compat: &[bool],
+    alts: &[Vec<Cand>],
+    choices: &mut [Choice],
+) -> usize {
+    let n = choices.len();
+    let ns = (compat.len() as f64).sqrt().round() as usize;
+    let nbr = |v: usize| nb.of(v).iter().map(|&w| w as usize);
+    let initial: Vec<usize> = choices.iter().map(|c| c.seg).collect();
+    for _ in 0..MAX_SWEEPS {
+        let mut changed = 0;
+        for v in 0..n {
+            if alts[v].len() < 2 {
+                continue;
+            }
+            let energy = |k: usize| {
+                nbr(v).filter(|&w| !compat[k * ns + choices[w].seg]).count() as f64 * CONFLICT_COST
+            };
+            let cur = choices[v].seg;
+            let cur_cost = alts[v]
+                .iter()
+                .find(|c| c.seg == cur)
+                .map_or(2.0, |c| c.cost);
+            let mut best = (cur_cost + energy(cur), cur, choices[v].bracketed);
+            for c in &alts[v] {
+                if c.seg == cur {
+                    continue;
+                }
+                let e = c.cost + energy(c.seg);
+                if e < best.0 - 1e-9 {
+                    best = (e, c.seg, c.bracketed);
+                }
+            }
+            if best.1 != cur {
+                choices[v].seg = best.1;
+                choices[v].bracketed = best.2;
+                changed += 1;
+            }
+        }
+        if changed == 0 {
+            break;
+        }
+    }
+    (0..n).filter(|&v| choices[v].seg != initial[v]).count()
+}
+
+/// Ranking factor per segment (#segments): `1 / r_k` with `r_k` the median distance to
+/// segment `k` of the vertices `first` attached to it cleanly (`(segment index, clean)`
+/// per vertex); segments with fewer than [`MIN_RADIUS_SAMPLES`] clean vertices take the
+/// median radius of all segments. All factors are scaled so that the median is 1.
+fn segment_scales(segments: &[Segment], first: &[(usize, bool)], verts: &[[f32; 3]]) -> Vec<f64> {
+    let mut samples: Vec<Vec<f64>> = vec![Vec::new(); segments.len()];
+    for (v, &(k, clean)) in first.iter().enumerate() {
+        if clean {
+            let seg = &segments[k];
+            samples[k].push(segment_distance(dv(verts[v]), seg.a, seg.s, seg.len).0);
+        }
+    }
+    let median = |x: &mut Vec<f64>| -> f64 {
+        x.sort_by(f64::total_cmp);
+        x[x.len() / 2]
+    };
+    let radius: Vec<Option<f64>> = samples
+        .iter_mut()
+        .map(|x| {
+            (x.len() >= MIN_RADIUS_SAMPLES)
+                .then(|| median(x))
+                .filter(|r| *r > 0.0)
+        })
+        .collect();
+    let mut known: Vec<f64> = radius.iter().flatten().copied().collect();
+    if known.is_empty() {
+        return vec![1.0; segments.len()];
+    }
+    let typical = median(&mut known);
+    radius
+        .iter()
+        .map(|r| typical / r.unwrap_or(typical))
+        .collect()
+}
+
+/// Segments with fewer cleanly attached vertices than this take the typical radius.
+const MIN_RADIUS_SAMPLES: usize = 8;
 
 /// Weights over the distal planes from the rest signed distances `sides` (#G):
 /// `w_g ∝ Π_{h≠g} side_h²`, so a vertex on plane `g` takes `w_g = 1`.

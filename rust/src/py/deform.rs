@@ -166,6 +166,9 @@ impl PySkeletonBinding {
         d.set_item("unconstrained", r.unconstrained)?;
         d.set_item("oblique", r.oblique)?;
         d.set_item("branch_blended", r.branch_blended)?;
+        d.set_item("regularised", r.regularised)?;
+        d.set_item("seam_blended", r.seam_blended)?;
+        d.set_item("seam_edges", r.seam_edges)?;
         d.set_item("skipped_segments", r.skipped_segments.clone())?;
         d.set_item("joints_outside", r.joints_outside.clone())?;
         d.set_item("outside_segments", r.outside_segments.clone())?;
