@@ -675,8 +675,8 @@ impl SkeletonBinding {
     }
 }
 
-/// #S×#S: whether two segments meet at a joint (one's child joint is at the other's
-/// parent joint; coincident joints count as one; a segment meets itself), within `tol`.
+/// #S×#S: whether two segments meet at a joint plane (one's child joint is the other's
+/// parent joint), are the same segment, or coincide (both ends within `tol`).
 fn compatibility(segments: &[Segment], tol: f64) -> Vec<bool> {
     let ns = segments.len();
     let close = |a: DVec3, b: DVec3| (a - b).length() <= tol;
@@ -684,8 +684,8 @@ fn compatibility(segments: &[Segment], tol: f64) -> Vec<bool> {
     for (k, sk) in segments.iter().enumerate() {
         for (l, sl) in segments.iter().enumerate() {
             compat[k * ns + l] = k == l
-                || close(sk.b, sl.a)
-                || close(sl.b, sk.a)
+                || sk.child == sl.parent
+                || sl.child == sk.parent
                 || (close(sk.a, sl.a) && close(sk.b, sl.b));
         }
     }
@@ -1018,6 +1018,132 @@ mod tests {
             "the arm's own vertices are on the arm"
         );
         assert!(b.report().occluded == 0, "{:?}", b.report());
+    }
+
+    /// A torso (radius 0.5 about the y axis) with an arm fused along its side: a smooth
+    /// ridge of the surface around the arm bone at `x = 0.58`, between `y = 0.3` and
+    /// `1.8`, one closed surface with no wall between torso and arm (so every straight
+    /// line from the torso's flank to the arm bone stays inside). Returns the mesh and,
+    /// per vertex, its angle from the arm's side.
+    fn fused_torso_and_arm() -> (TriMesh, Vec<f64>) {
+        let (around, along) = (64u32, 48u32);
+        let (y0, y1) = (-0.2, 2.2);
+        let ridge = |y: f64| {
+            let t = ((y - 0.3) / 1.5).clamp(0.0, 1.0);
+            0.22 * (std::f64::consts::PI * t).sin().powf(0.3)
+        };
+        let mut v = Vec::new();
+        let mut angle = Vec::new();
+        for k in 0..=along {
+            let y = y0 + (y1 - y0) * k as f64 / along as f64;
+            for j in 0..around {
+                let t = std::f64::consts::TAU * j as f64 / around as f64;
+                let a = if t > std::f64::consts::PI {
+                    t - std::f64::consts::TAU
+                } else {
+                    t
+                };
+                let r = 0.5 + ridge(y) * (-(a / 0.3).powi(2)).exp();
+                v.push([(r * t.cos()) as f32, y as f32, (-r * t.sin()) as f32]);
+                angle.push(a.abs());
+            }
+        }
+        let mut f = Vec::new();
+        for k in 0..along {
+            for j in 0..around {
+                let a = k * around + j;
+                let b = k * around + (j + 1) % around;
+                f.push([a, b, b + around]);
+                f.push([a, b + around, a + around]);
+            }
+        }
+        let c0 = v.len() as u32;
+        v.push([0.0, y0 as f32, 0.0]);
+        v.push([0.0, y1 as f32, 0.0]);
+        angle.extend([std::f64::consts::PI; 2]);
+        let top = along * around;
+        for j in 0..around {
+            let jn = (j + 1) % around;
+            f.push([c0, jn, j]);
+            f.push([c0 + 1, top + j, top + jn]);
+        }
+        (TriMesh::new(v, f).unwrap(), angle)
+    }
+
+    #[test]
+    fn a_thick_torso_keeps_its_flank_against_an_arm_fused_beside_it() {
+        // root → spine → neck, spine → shoulder → elbow → hand (the arm hangs straight
+        // down inside the ridge). The torso's flank is nearer the arm bone (≈0.3) than its
+        // own (0.5), bracketed by the arm's planes and visible from it through the fused
+        // interior: nearest-visible alone puts it on the arm.
+        let (mesh, angle) = fused_torso_and_arm();
+        let s = Skeleton::new(
+            ["root", "spine", "neck", "shoulder", "elbow", "hand"]
+                .map(String::from)
+                .to_vec(),
+            vec![None, Some(0), Some(1), Some(1), Some(3), Some(4)],
+            vec![
+                [0.0, -0.1, 0.0],
+                [0.0, 1.1, 0.0],
+                [0.0, 1.0, 0.0],
+                [0.58, 0.6, 0.0],
+                [0.0, -0.7, 0.0],
+                [0.0, -0.7, 0.0],
+            ],
+            None,
+        )
+        .unwrap();
+        let b = SkeletonBinding::bind(&mesh, &s, &[]).unwrap();
+        let arm = |v: usize| matches!(b.segments()[v], 4 | 5);
+        let n = mesh.n_vertices();
+        // the torso: beyond 40° from the ridge (the ridge is down to 0.1% of its height)
+        let torso: Vec<usize> = (0..n).filter(|&v| angle[v] > 0.7).collect();
+        let near_bone = |v: usize| {
+            let p = dv(mesh.vertices()[v]);
+            (p.y > 0.35 && p.y < 1.65).then(|| (p - DVec3::new(0.58, p.y, 0.0)).length())
+        };
+        let fooled = torso
+            .iter()
+            .filter(|&&v| near_bone(v).is_some_and(|d| d < 0.45))
+            .count();
+        assert!(
+            fooled > 40,
+            "the test needs torso vertices nearer the arm bone: {fooled}"
+        );
+        let on_arm: Vec<usize> = torso.iter().copied().filter(|&v| arm(v)).collect();
+        assert!(on_arm.is_empty(), "torso vertices on the arm: {on_arm:?}");
+        // the ridge's crest below the shoulder's (oblique) joint plane is the arm's
+        let crest = (0..n)
+            .filter(|&v| angle[v] < 0.05 && mesh.vertices()[v][1] < 1.3 && near_bone(v).is_some())
+            .collect::<Vec<_>>();
+        assert!(
+            !crest.is_empty() && crest.iter().all(|&v| arm(v)),
+            "{:?} crest on {:?}",
+            b.report(),
+            crest.iter().map(|&v| b.segments()[v]).collect::<Vec<_>>()
+        );
+        // the seam between torso and arm (segments that share no joint) is blended
+        let r = b.report();
+        assert!(r.seam_edges > 0 && r.seam_blended > 0, "{r:?}");
+        // exact at rest, and no tear when the arm swings 6° forward (an arm fused along
+        // its whole length cannot swing far; without the seam blend this stretches an
+        // edge to ≈3.9×)
+        let rest = b.deform(&Pose::rest(&s)).unwrap();
+        for (p, q) in rest.iter().zip(mesh.vertices()) {
+            assert!(dist(*p, *q) <= 1e-6 * mesh.diagonal());
+        }
+        let mut rots = Pose::rest(&s).rotations().to_vec();
+        rots[3] = DQuat::from_rotation_x(0.1).to_array();
+        let out = b.deform(&Pose::new(rots, [0.0; 3], None).unwrap()).unwrap();
+        let mut worst: f64 = 1.0;
+        for f in mesh.faces() {
+            for e in 0..3 {
+                let (i, j) = (f[e] as usize, f[(e + 1) % 3] as usize);
+                let l0 = dist(mesh.vertices()[i], mesh.vertices()[j]);
+                worst = worst.max(dist(out[i], out[j]) / l0);
+            }
+        }
+        assert!(worst < 2.0, "edge stretch {worst}");
     }
 
     #[test]
