@@ -202,20 +202,7 @@ def test_makehuman_body_plays_the_walk_without_nan(shared_data: Path):
         assert np.isfinite(out).all()
 
 
-@pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="known: some chest-side vertices beside the A-pose arms (and a few inner-thigh "
-    "vertices) attach to the arm (other leg) segment, so the walk stretches edges across "
-    "those seams up to ~16x; the issue's targets (no torso vertex on an arm, no edge past 2x) "
-    "are not met yet",
-)
-def test_makehuman_walk_keeps_the_torso_off_the_arms_and_edges_under_2x(shared_data: Path):
-    body, skel, joints, weights, b = _makehuman(shared_data)
-    torso = dq.torso_vertices(skel, joints, weights)
-    assert torso.sum() > 1000
-    arm = dq.arm_attached(skel, b)
-    assert arm.sum() > 500
+def _walk_stretch(shared_data: Path, body, skel, b) -> float:
     motion = dq.walk(shared_data, skel)
     e = dq.edges(body)
     rest = body.vertices.astype(np.float64)
@@ -224,4 +211,33 @@ def test_makehuman_walk_keeps_the_torso_off_the_arms_and_edges_under_2x(shared_d
     for f in range(0, motion.frames, 3):
         b.deform_into(motion.pose(f), out)
         worst = max(worst, dq.edge_stretch(rest, out.astype(np.float64), e))
-    assert not np.any(torso & arm) and worst < 2.0, (int(np.sum(torso & arm)), worst)
+    return worst
+
+
+@pytest.mark.slow
+def test_makehuman_walk_keeps_the_torso_off_the_arms_and_the_seams_closed(shared_data: Path):
+    body, skel, joints, weights, b = _makehuman(shared_data)
+    torso = dq.torso_vertices(skel, joints, weights)
+    assert torso.sum() > 1000
+    arm = dq.arm_attached(skel, b)
+    assert arm.sum() > 500
+    assert not np.any(torso & arm), np.flatnonzero(torso & arm)
+    # the seams between segments that share no joint (chest/arm, the two thighs, the
+    # face bones) are blended; unblended they tore edges to ~16x over this walk, and
+    # LBS with the artist's weights reaches ~4.1x
+    r = b.report
+    assert r["seam_edges"] > 0 and r["seam_blended"] > 0
+    worst = _walk_stretch(shared_data, body, skel, b)
+    assert worst < 4.0, worst
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(
+    strict=True,
+    reason="known: a few edges still stretch past 2x over the walk (worst ~3.7x at the "
+    "lips between face bones of the head hub, ~2.9x on the inner thighs and buttocks); "
+    "LBS with the artist's weights reaches ~4.1x at the armpit",
+)
+def test_makehuman_walk_keeps_edges_under_2x(shared_data: Path):
+    body, skel, joints, weights, b = _makehuman(shared_data)
+    assert _walk_stretch(shared_data, body, skel, b) < 2.0
