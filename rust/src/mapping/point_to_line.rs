@@ -428,7 +428,9 @@ impl SkeletonBinding {
             // visible: the straight line from P to its nearest point on the segment stays
             // inside (crosses no part of the surface)
             let visible = |k: usize| -> bool {
-                let Some(tree) = &tree else { return true };
+                let Some(tree) = tree.as_ref().filter(|_| collect) else {
+                    return true;
+                };
                 let seg = &segments[k];
                 let (_, foot) = segment_distance(p, seg.a, seg.s, seg.len);
                 let d = (foot - p).length();
@@ -502,9 +504,11 @@ impl SkeletonBinding {
                 .map(|v| choose(v, scale, collect))
                 .collect()
         };
-        // Pass 1: nearest visible by plain distance; pass 2: distances in units of each
-        // segment's radius (the median distance of its pass-1 vertices), so that a thick
-        // torso keeps its flank against a thin limb whose bone is nearer.
+        // Pass 1 (no visibility rays): nearest bracketing segment by plain distance, for
+        // the segment radii; pass 2: distances in units of each segment's radius (the
+        // median distance of its pass-1 vertices), so that a thick torso keeps its flank
+        // against a thin limb whose bone is nearer, with visibility and the candidates
+        // of the regularisation.
         let first = choose_all(&vec![1.0; segments.len()], false);
         let scale = segment_scales(
             &segments,
