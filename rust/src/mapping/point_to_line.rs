@@ -527,10 +527,18 @@ impl SkeletonBinding {
         report.regularised = regularise(&nb, &compat, &alts, &mut choices);
         // seam blending: around edges between segments that share no joint
         let labels: Vec<usize> = choices.iter().map(|c| c.seg).collect();
+        // blend radius: a continuous function of the position (the distance to the
+        // nearest segment), so that neighbours on either side of a seam agree on it
         let radius: Vec<f64> = (0..verts.len())
+            .into_par_iter()
+            .with_min_len(256)
             .map(|v| {
-                let seg = &segments[labels[v]];
-                SEAM_WIDTH * segment_distance(dv(verts[v]), seg.a, seg.s, seg.len).0
+                let p = dv(verts[v]);
+                SEAM_WIDTH
+                    * segments
+                        .iter()
+                        .map(|seg| segment_distance(p, seg.a, seg.s, seg.len).0)
+                        .fold(f64::INFINITY, f64::min)
             })
             .collect();
         let blend = seam_weights(verts, &nb, &labels, |a, b| compat[a * ns + b], &radius);
