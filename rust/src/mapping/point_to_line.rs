@@ -228,6 +228,10 @@ const CONFLICT_COST: f64 = 1.0;
 /// Regularisation cost per level of the skeleton hierarchy (segment depth): between
 /// near-equal candidates an ambiguous vertex stays with the segment nearer the root.
 const TRUNK_BIAS: f64 = 0.05;
+/// Terms of the seam blend (other segments than the vertex's own) lighter than this are
+/// dropped and the rest renormalised (each term is exact at rest, so the rest pose stays
+/// exact).
+const MIN_SEAM_TERM: f64 = 0.03;
 /// Blend radius around seams in units of the vertex's distance to its segment.
 const SEAM_WIDTH: f64 = 1.0;
 /// Sweeps of the regularisation at most (it stops when nothing changes).
@@ -595,7 +599,16 @@ impl SkeletonBinding {
                     t.pair = (first_pair[seg.child] + g) as u32;
                     t.weight = wk * weights[g];
                     t.d0 = d0;
-                    out.terms.push(t);
+                    // the seam blend's small contributions are dropped (speed)
+                    if k == ch.seg || t.weight >= MIN_SEAM_TERM {
+                        out.terms.push(t);
+                    }
+                }
+            }
+            if out.seam_blended {
+                let total: f64 = out.terms.iter().map(|t| t.weight).sum();
+                for t in &mut out.terms {
+                    t.weight /= total;
                 }
             }
             out
