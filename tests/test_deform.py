@@ -239,5 +239,5 @@ def test_makehuman_walk_keeps_the_torso_off_the_arms_and_the_seams_closed(shared
     "LBS with the artist's weights reaches ~4.1x at the armpit",
 )
 def test_makehuman_walk_keeps_edges_under_2x(shared_data: Path):
-    body, skel, joints, weights, b = _makehuman(shared_data)
+    body, skel, _joints, _weights, b = _makehuman(shared_data)
     assert _walk_stretch(shared_data, body, skel, b) < 2.0

@@ -18,6 +18,7 @@ the joint-plane (point-to-line) deformer, linear-blend and dual-quaternion skinn
 from __future__ import annotations
 
 import itertools
+import os
 import re
 import sys
 import time
@@ -279,17 +280,26 @@ def body_figures(data: Path, frames: int | None = None) -> dict[str, dict[str, f
     res["joint-plane"]["torso vertices on an arm segment"] = float(np.sum(torso & arm_seg))
     res["joint-plane"]["clamped (fallback) vertices"] = rep["clamped"]
     res["joint-plane"]["occluded (fallback) vertices"] = rep["occluded"]
+    res["joint-plane"]["regularised vertices"] = rep["regularised"]
+    res["joint-plane"]["seam edges (segments sharing no joint)"] = rep["seam_edges"]
+    res["joint-plane"]["seam-blended vertices"] = rep["seam_blended"]
     res["joint-plane"]["bind time (s)"] = bind_s
     for k in ("LBS", "DQS"):
         res[k]["torso vertices on an arm segment"] = float("nan")
         res[k]["clamped (fallback) vertices"] = float("nan")
         res[k]["occluded (fallback) vertices"] = float("nan")
+        res[k]["regularised vertices"] = float("nan")
+        res[k]["seam edges (segments sharing no joint)"] = float("nan")
+        res[k]["seam-blended vertices"] = float("nan")
         res[k]["bind time (s)"] = float("nan")
     return res
 
 
 def main(argv: list[str] | None = None) -> None:
-    argv = sys.argv[1:] if argv is None else argv
+    """``argv``: ``[DATA_DIR]`` (default ``$LAYERANIM_SHARED_DATA``, else
+    ``../shared/data`` beside the checkout). ``python -m layeranim_rs.bench`` calls it
+    without arguments."""
+    argv = [] if argv is None else argv
     mesh, skel = cylinder()
     figs = {n: cylinder_figures(d, mesh, skel) for n, d in cylinder_deformers(mesh, skel).items()}
     print(
@@ -300,7 +310,9 @@ def main(argv: list[str] | None = None) -> None:
         )
     )
     print()
-    data = Path(argv[0]) if argv else Path(__file__).resolve().parents[3] / ".." / "shared" / "data"
+    env = os.environ.get("LAYERANIM_SHARED_DATA")
+    default = Path(env) if env else Path(__file__).resolve().parents[3].parent / "shared" / "data"
+    data = Path(argv[0]) if argv else default
     need = [
         data / "makehuman" / "base.obj",
         data / "makehuman" / "default.mhskel",
@@ -315,4 +327,4 @@ def main(argv: list[str] | None = None) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    main(sys.argv[1:])

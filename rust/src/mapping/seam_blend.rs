@@ -10,16 +10,17 @@
 //! Around seams the vertex blends the positions of the segments nearby on the surface:
 //!
 //! * `g_c(v)`: surface distance (Dijkstra along mesh edges, rest lengths) from `v` to
-//!   the nearest seam vertex; `R(v) = width · d0(v)` with `d0` the vertex's distance to
-//!   its own segment (the limb's thickness there), so a seam spreads over about the
-//!   limb's radius;
+//!   the nearest seam vertex; `R(v)` the blend radius given by the caller (the
+//!   distance from `v` to the nearest bone: about the limb's thickness there, and a
+//!   continuous function of the position, so both sides of a seam agree on it);
 //! * in the zone `g_c < R`, with `z = 1 − g_c/R`: weight 1 for the vertex's own segment
 //!   and `z · (1 − g_k/R)` for every other segment `k` whose nearest vertex on the
 //!   surface is at `g_k < R`, normalised.
 //!
 //! Both sides of a seam edge then take about half of each segment, the weights fall
-//! continuously to the single own segment at the zone's edge (continuous everywhere), and
-//! far from seams nothing changes (the cylinder of §7 has no seam).
+//! continuously to the single own segment at the zone's edge, and far from seams
+//! nothing changes (the cylinder of §7 has no seam). Every term is exact at rest and
+//! the weights sum to 1, so the rest pose stays exact.
 
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
