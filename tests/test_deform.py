@@ -234,9 +234,9 @@ def test_makehuman_walk_keeps_the_torso_off_the_arms_and_the_seams_closed(shared
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="known: a few edges still stretch past 2x over the walk (worst ~3.7x at the "
-    "lips between face bones of the head hub, ~2.9x on the inner thighs and buttocks); "
-    "LBS with the artist's weights reaches ~4.1x at the armpit",
+    reason="known: a few edges still stretch past 2x over the walk (worst ~3.2x on the "
+    "buttock across the hip's joint plane, a sharp joint like the cylinder's 135-degree "
+    "bend; ~2.9x on the inner thigh); LBS with the artist's weights reaches ~4.1x",
 )
 def test_makehuman_walk_keeps_edges_under_2x(shared_data: Path):
     body, skel, _joints, _weights, b = _makehuman(shared_data)
