@@ -487,11 +487,12 @@ impl SkeletonBinding {
                     continue;
                 }
                 if collect && alts.len() < MAX_ALTERNATIVES {
-                    // unary cost of the regularisation (scaled distance; normalised
-                    // below by the pick's, plus the trunk bias)
+                    // unary cost of the regularisation: distance over the nearest visible
+                    // one, plus the trunk bias
+                    let near = nearest_visible.map_or(c.1, |n| n.1).max(eps);
                     alts.push(Cand {
                         seg: c.2,
-                        cost: c.1 * scale[c.2],
+                        cost: c.1 / near + TRUNK_BIAS * segments[c.2].depth as f64,
                         bracketed: true,
                     });
                 }
@@ -514,12 +515,6 @@ impl SkeletonBinding {
             out.seg = chosen;
             out.bracketed = bracketed;
             out.occluded = occluded;
-            if let Some(q) = pick {
-                let best = (q.1 * scale[q.2]).max(eps);
-                for a in &mut alts {
-                    a.cost = a.cost / best + TRUNK_BIAS * segments[a.seg].depth as f64;
-                }
-            }
             if collect && !alts.iter().any(|a| a.seg == chosen) {
                 // a fallback (nothing visible brackets the vertex): no alternative
                 alts.push(Cand {
