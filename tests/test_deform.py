@@ -228,15 +228,15 @@ def test_makehuman_walk_keeps_the_torso_off_the_arms_and_the_seams_closed(shared
     r = b.report
     assert r["seam_edges"] > 0 and r["seam_blended"] > 0
     worst = _walk_stretch(shared_data, body, skel, b)
-    assert worst < 4.0, worst
+    assert worst < 3.5, worst
 
 
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="known: a few edges still stretch past 2x over the walk (worst ~3.2x on the "
+    reason="known: a few edges still stretch past 2x over the walk (worst ~2.7x on the "
     "buttock across the hip's joint plane, a sharp joint like the cylinder's 135-degree "
-    "bend; ~2.9x on the inner thigh); LBS with the artist's weights reaches ~4.1x",
+    "bend); LBS with the artist's weights reaches ~4.1x",
 )
 def test_makehuman_walk_keeps_edges_under_2x(shared_data: Path):
     body, skel, _joints, _weights, b = _makehuman(shared_data)

@@ -9,28 +9,28 @@
 //! the proximal plane (joint `p`, branch `c`) and on the parent side of every distal
 //! plane (joint `c`: one per child branch, or its end-effector plane).
 //!
-//! 1. **Distance in units of the segment's radius** (beyond the paper). Each segment's
-//!    radius `r_k` is the median distance to it of the vertices whose nearest bracketing
-//!    segment it is (a first pass without rays); candidates are ranked by `d / r_k`, so
-//!    a thick torso keeps its flank against a thin limb whose bone is nearer.
-//! 2. **Nearest visible bracketing segment.** Among the bracketing segments the nearest
-//!    (in that ranking) that is *visible* from `P` wins — the straight line from `P` to
+//! 1. **Nearest visible bracketing segment.** Among the bracketing segments no more
+//!    than twice as far as the nearest *visible* one — the straight line from `P` to
 //!    its nearest point on the segment must not cross the control surface (this keeps
-//!    the torso off a thin arm hanging beside it without manual constraint planes). A
-//!    vertex bracketed by no visible segment within twice the distance of the nearest
-//!    visible one is attached to that nearest visible segment with `α` clamped (a finger
-//!    tip beyond its end joint stays on the finger); from which none is visible, to the
-//!    nearest (bracketing if any); both fallbacks are counted in [`BindReport`].
-//! 3. **Mesh regularisation** (beyond the paper). Two vertices joined by a mesh edge
+//!    the torso off a thin arm hanging beside it without manual constraint planes) —
+//!    the nearest **in units of the segment's radius** wins (beyond the paper). Each
+//!    segment's radius `r_k` is the median distance to it of the vertices whose nearest
+//!    bracketing segment it is (a first pass without rays); ranking by `d / r_k` keeps
+//!    the flank of a thick torso off a thin limb whose bone is nearer. A vertex
+//!    bracketed by no visible segment within twice the distance of the nearest visible
+//!    one is attached to that nearest visible segment (plain distance) with `α` clamped
+//!    (a finger tip or the top of the head beyond its end joint stays on its segment);
+//!    from which none is visible, to the nearest (bracketing if any); both fallbacks
+//!    are counted in [`BindReport`].
+//! 2. **Mesh regularisation** (beyond the paper). Two vertices joined by a mesh edge
 //!    should be on the same segment or on segments that meet at a joint plane (one's
 //!    child joint is the other's parent joint): only such an edge is seamless (§7).
 //!    Iterated conditional modes in vertex order: each vertex takes, among its visible
-//!    candidates within twice the nearest visible distance, the one minimising
-//!    `d/d_nearest + [not bracketed] + 0.05·depth + (neighbours on a segment sharing no
-//!    joint with it)` (`depth`: levels below the root — between near-equal candidates an
-//!    ambiguous vertex stays nearer the trunk). Counted in
-//!    [`BindReport::regularised`].
-//! 4. **Seam blending** (beyond the paper, [`super::seam_blend`]): around the edges that
+//!    bracketing candidates of step 1, the one minimising
+//!    `d/d_nearest + 0.2·depth + (neighbours on a segment sharing no joint with it)`
+//!    (`depth`: levels below the root — between near-equal candidates an ambiguous
+//!    vertex stays nearer the trunk). Counted in [`BindReport::regularised`].
+//! 3. **Seam blending** (beyond the paper, [`super::seam_blend`]): around the edges that
 //!    still join segments sharing no joint (the armpit, the inner thighs, the face bones
 //!    of one hub) a vertex also carries the terms of the segments nearby on the surface,
 //!    with weights falling continuously to zero over the distance to the nearest bone,
