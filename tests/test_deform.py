@@ -241,3 +241,48 @@ def test_makehuman_walk_keeps_the_torso_off_the_arms_and_the_seams_closed(shared
 def test_makehuman_walk_keeps_edges_under_2x(shared_data: Path):
     body, skel, _joints, _weights, b = _makehuman(shared_data)
     assert _walk_stretch(shared_data, body, skel, b) < 2.0
+
+
+def _random_pose(skel, rng: np.random.Generator, max_deg: float) -> Pose:
+    """Every non-root joint turned by up to ``max_deg`` about a random axis."""
+    rots = np.asarray(Pose.rest(skel).rotations, dtype=np.float64).copy()
+    for j in range(len(skel.names)):
+        if skel.parents[j] < 0:
+            continue
+        ax = rng.normal(size=3)
+        ax /= np.linalg.norm(ax)
+        a = np.radians(rng.uniform(0, max_deg))
+        x1, y1, z1, w1 = rots[j]
+        x2, y2, z2 = ax * np.sin(a / 2)
+        w2 = np.cos(a / 2)
+        rots[j] = [
+            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+        ]
+    return Pose(rots, [0.0, 0.0, 0.0])
+
+
+def test_rigged_gltf_character_deforms_without_tears(shared_data: Path):
+    # another character than MakeHuman: CesiumMan's own skin, random poses
+    from layeranim_rs.io.gltf import load_skinned_mesh
+
+    mesh, skel, joints, weights = load_skinned_mesh(
+        need(shared_data / "rigged_gltf" / "CesiumMan" / "CesiumMan.glb")
+    )
+    b = SkeletonBinding.bind(mesh, skel)
+    rest = mesh.vertices.astype(np.float64)
+    assert np.max(np.abs(b.deform(Pose.rest(skel)) - rest)) <= 1e-6 * mesh.diagonal()
+    lbs = LinearBlendSkinning(mesh, skel, joints, weights)
+    e = dq.edges(mesh)
+    rng = np.random.default_rng(1)
+    worst = {"jp": 1.0, "lbs": 1.0}
+    for _ in range(20):
+        pose = _random_pose(skel, rng, 25.0)
+        for name, d in (("jp", b), ("lbs", lbs)):
+            out = d.deform(pose).astype(np.float64)
+            assert np.isfinite(out).all()
+            worst[name] = max(worst[name], dq.edge_stretch(rest, out, e))
+    # measured: joint-plane 1.91, LBS with the file's weights 3.81
+    assert worst["jp"] < 2.5 and worst["jp"] < worst["lbs"], worst
