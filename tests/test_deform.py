@@ -202,20 +202,7 @@ def test_makehuman_body_plays_the_walk_without_nan(shared_data: Path):
         assert np.isfinite(out).all()
 
 
-@pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="known: some chest-side vertices beside the A-pose arms (and a few inner-thigh "
-    "vertices) attach to the arm (other leg) segment, so the walk stretches edges across "
-    "those seams up to ~16x; the issue's targets (no torso vertex on an arm, no edge past 2x) "
-    "are not met yet",
-)
-def test_makehuman_walk_keeps_the_torso_off_the_arms_and_edges_under_2x(shared_data: Path):
-    body, skel, joints, weights, b = _makehuman(shared_data)
-    torso = dq.torso_vertices(skel, joints, weights)
-    assert torso.sum() > 1000
-    arm = dq.arm_attached(skel, b)
-    assert arm.sum() > 500
+def _walk_stretch(shared_data: Path, body, skel, b) -> float:
     motion = dq.walk(shared_data, skel)
     e = dq.edges(body)
     rest = body.vertices.astype(np.float64)
@@ -224,4 +211,78 @@ def test_makehuman_walk_keeps_the_torso_off_the_arms_and_edges_under_2x(shared_d
     for f in range(0, motion.frames, 3):
         b.deform_into(motion.pose(f), out)
         worst = max(worst, dq.edge_stretch(rest, out.astype(np.float64), e))
-    assert not np.any(torso & arm) and worst < 2.0, (int(np.sum(torso & arm)), worst)
+    return worst
+
+
+@pytest.mark.slow
+def test_makehuman_walk_keeps_the_torso_off_the_arms_and_the_seams_closed(shared_data: Path):
+    body, skel, joints, weights, b = _makehuman(shared_data)
+    torso = dq.torso_vertices(skel, joints, weights)
+    assert torso.sum() > 1000
+    arm = dq.arm_attached(skel, b)
+    assert arm.sum() > 500
+    assert not np.any(torso & arm), np.flatnonzero(torso & arm)
+    # the seams between segments that share no joint (chest/arm, the two thighs, the
+    # face bones) are blended; unblended they tore edges to ~16x over this walk, and
+    # LBS with the artist's weights reaches ~4.1x
+    r = b.report
+    assert r["seam_edges"] > 0 and r["seam_blended"] > 0
+    worst = _walk_stretch(shared_data, body, skel, b)
+    assert worst < 3.5, worst
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(
+    strict=True,
+    reason="known: a few edges still stretch past 2x over the walk (worst ~2.7x on the "
+    "buttock across the hip's joint plane, a sharp joint like the cylinder's 135-degree "
+    "bend); LBS with the artist's weights reaches ~4.1x",
+)
+def test_makehuman_walk_keeps_edges_under_2x(shared_data: Path):
+    body, skel, _joints, _weights, b = _makehuman(shared_data)
+    assert _walk_stretch(shared_data, body, skel, b) < 2.0
+
+
+def _random_pose(skel, rng: np.random.Generator, max_deg: float) -> Pose:
+    """Every non-root joint turned by up to ``max_deg`` about a random axis."""
+    rots = np.asarray(Pose.rest(skel).rotations, dtype=np.float64).copy()
+    for j in range(len(skel.names)):
+        if skel.parents[j] < 0:
+            continue
+        ax = rng.normal(size=3)
+        ax /= np.linalg.norm(ax)
+        a = np.radians(rng.uniform(0, max_deg))
+        x1, y1, z1, w1 = rots[j]
+        x2, y2, z2 = ax * np.sin(a / 2)
+        w2 = np.cos(a / 2)
+        rots[j] = [
+            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+        ]
+    return Pose(rots, [0.0, 0.0, 0.0])
+
+
+def test_rigged_gltf_character_deforms_without_tears(shared_data: Path):
+    # another character than MakeHuman: CesiumMan's own skin, random poses
+    from layeranim_rs.io.gltf import load_skinned_mesh
+
+    mesh, skel, joints, weights = load_skinned_mesh(
+        need(shared_data / "rigged_gltf" / "CesiumMan" / "CesiumMan.glb")
+    )
+    b = SkeletonBinding.bind(mesh, skel)
+    rest = mesh.vertices.astype(np.float64)
+    assert np.max(np.abs(b.deform(Pose.rest(skel)) - rest)) <= 1e-6 * mesh.diagonal()
+    lbs = LinearBlendSkinning(mesh, skel, joints, weights)
+    e = dq.edges(mesh)
+    rng = np.random.default_rng(1)
+    worst = {"jp": 1.0, "lbs": 1.0}
+    for _ in range(20):
+        pose = _random_pose(skel, rng, 25.0)
+        for name, d in (("jp", b), ("lbs", lbs)):
+            out = d.deform(pose).astype(np.float64)
+            assert np.isfinite(out).all()
+            worst[name] = max(worst[name], dq.edge_stretch(rest, out, e))
+    # measured: joint-plane 1.91, LBS with the file's weights 3.81
+    assert worst["jp"] < 2.5 and worst["jp"] < worst["lbs"], worst

@@ -7,17 +7,38 @@
 //!
 //! A vertex `P` is *bracketed* by segment `p → c` when it lies on the child side of
 //! the proximal plane (joint `p`, branch `c`) and on the parent side of every distal
-//! plane (joint `c`: one per child branch, or its end-effector plane). Among the
-//! bracketing segments the nearest (distance to the segment) that is *visible* from `P`
-//! wins — the straight line from `P` to its nearest point on the segment must not cross
-//! the control surface (beyond the paper: this keeps the torso off a thin arm hanging
-//! beside it without manual constraint planes). Segments with both joints outside the
-//! mesh (face bones of a game rig, a tongue in an open mouth) are never attached
-//! ([`BindReport::outside_segments`]). A vertex bracketed by no visible segment within
-//! twice the distance of the nearest visible one is attached to that nearest visible
-//! segment with `α` clamped (a finger tip beyond its end joint stays on the finger);
-//! from which none is visible, to the nearest (bracketing if any); both fallbacks are
-//! counted in [`BindReport`]. User [`Constraint`] planes forbid segments on one side.
+//! plane (joint `c`: one per child branch, or its end-effector plane).
+//!
+//! 1. **Nearest visible bracketing segment.** Among the bracketing segments no more
+//!    than twice as far as the nearest *visible* one — the straight line from `P` to
+//!    its nearest point on the segment must not cross the control surface (this keeps
+//!    the torso off a thin arm hanging beside it without manual constraint planes) —
+//!    the nearest **in units of the segment's radius** wins (beyond the paper). Each
+//!    segment's radius `r_k` is the median distance to it of the vertices whose nearest
+//!    bracketing segment it is (a first pass without rays); ranking by `d / r_k` keeps
+//!    the flank of a thick torso off a thin limb whose bone is nearer. A vertex
+//!    bracketed by no visible segment within twice the distance of the nearest visible
+//!    one is attached to that nearest visible segment (plain distance) with `α` clamped
+//!    (a finger tip or the top of the head beyond its end joint stays on its segment);
+//!    from which none is visible, to the nearest (bracketing if any); both fallbacks
+//!    are counted in [`BindReport`].
+//! 2. **Mesh regularisation** (beyond the paper). Two vertices joined by a mesh edge
+//!    should be on the same segment or on segments that meet at a joint plane (one's
+//!    child joint is the other's parent joint): only such an edge is seamless (§7).
+//!    Iterated conditional modes in vertex order: each vertex takes, among its visible
+//!    bracketing candidates of step 1, the one minimising
+//!    `d/d_nearest + 0.2·depth + (neighbours on a segment sharing no joint with it)`
+//!    (`depth`: levels below the root — between near-equal candidates an ambiguous
+//!    vertex stays nearer the trunk). Counted in [`BindReport::regularised`].
+//! 3. **Seam blending** (beyond the paper, [`super::seam_blend`]): around the edges that
+//!    still join segments sharing no joint (the armpit, the inner thighs, the face bones
+//!    of one hub) a vertex also carries the terms of the segments nearby on the surface,
+//!    with weights falling continuously to zero over the distance to the nearest bone,
+//!    so those seams stretch instead of tearing ([`BindReport::seam_blended`]).
+//!
+//! Segments with both joints outside the mesh (face bones of a game rig, a tongue in an
+//! open mouth) are never attached ([`BindReport::outside_segments`]). User
+//! [`Constraint`] planes forbid segments on one side (also for the seam blend).
 //! Zero-length segments (e.g. CMU `LHipJoint`) are never attached (reported).
 //!
 //! # Parameters (one [`Term`] per distal plane)
@@ -45,6 +66,8 @@ use crate::math::{dv, DVec3};
 use crate::mesh::TriMesh;
 use crate::skeleton::{rest_world, skeleton_size, Frame, JointPlanes, Skeleton};
 use crate::spatial::AabbTree;
+
+use super::seam_blend::{seam_weights, Neighbours};
 
 /// A user constraint plane: vertices on its positive side (`normal·(P − point) > 0`)
 /// may not attach to the `forbidden` segments (the paper's manual shoulder planes).
@@ -121,6 +144,14 @@ pub struct BindReport {
     pub joints_outside: Vec<usize>,
     /// segments (child joint indices) with both joints outside the mesh: never attached
     pub outside_segments: Vec<usize>,
+    /// vertices blending the segments of a nearby seam (see [`BindReport::seam_edges`])
+    pub seam_blended: usize,
+    /// vertices moved to another segment by the mesh regularisation (a vertex whose
+    /// segment shares no joint with its neighbours' segments takes a candidate that does)
+    pub regularised: usize,
+    /// mesh edges whose two vertices are attached to segments sharing no joint (after
+    /// the regularisation): the seams the deformation blends across
+    pub seam_edges: usize,
     /// #J: number of vertices attached to the segment ending at each joint (0 for the root)
     pub per_segment: Vec<usize>,
 }
@@ -186,9 +217,46 @@ struct Segment {
     prox: usize,
     dist: std::ops::Range<usize>,
     a: DVec3,
+    b: DVec3,
     s: DVec3,
     len: f64,
+    depth: usize,
 }
+
+/// The segment chosen for a vertex.
+#[derive(Clone, Copy, Default)]
+struct Choice {
+    /// index into the bind's segment list
+    seg: usize,
+    bracketed: bool,
+    occluded: bool,
+    constrained: bool,
+    unconstrained: bool,
+}
+
+/// A segment a vertex may take in the regularisation, with its unary cost.
+#[derive(Clone, Copy)]
+struct Cand {
+    seg: usize,
+    cost: f64,
+    bracketed: bool,
+}
+
+/// At most this many alternatives per vertex enter the regularisation.
+const MAX_ALTERNATIVES: usize = 8;
+/// Cost of one mesh edge joining two segments that share no joint (regularisation).
+const CONFLICT_COST: f64 = 1.0;
+/// Regularisation cost per level of the skeleton hierarchy (segment depth): between
+/// near-equal candidates an ambiguous vertex stays with the segment nearer the root.
+const TRUNK_BIAS: f64 = 0.2;
+/// Terms of the seam blend (other segments than the vertex's own) lighter than this are
+/// dropped and the rest renormalised (each term is exact at rest, so the rest pose stays
+/// exact).
+const MIN_SEAM_TERM: f64 = 0.03;
+/// Blend radius around seams in units of the vertex's distance to its segment.
+const SEAM_WIDTH: f64 = 1.0;
+/// Sweeps of the regularisation at most (it stops when nothing changes).
+const MAX_SWEEPS: usize = 50;
 
 impl SkeletonBinding {
     /// Bind the control mesh `control` (#V vertices) to `skeleton` at its rest pose.
@@ -254,8 +322,18 @@ impl SkeletonBinding {
                 prox,
                 dist,
                 a,
+                b: a + d,
                 s: d / len,
                 len,
+                depth: {
+                    let mut k = 0;
+                    let mut j = c;
+                    while let Some(q) = skeleton.parent(j) {
+                        k += 1;
+                        j = q;
+                    }
+                    k
+                },
             });
         }
         if segments.is_empty() {
@@ -334,11 +412,15 @@ impl SkeletonBinding {
             constrained: bool,
             unconstrained: bool,
             oblique: usize,
+            branch_blended: bool,
+            seam_blended: bool,
         }
         let frames = &rest.frames;
-        let attach = |v: usize| -> Out {
+        // `scale[k]`: the factor segment `k`'s distances are ranked by (1 / its radius)
+        let choose = |v: usize, scale: &[f64], collect: bool| -> (Choice, Vec<Cand>) {
             let p = dv(verts[v]);
-            let mut out = Out::default();
+            let mut out = Choice::default();
+            let mut alts = Vec::new();
             let allowed = |seg: &Segment| {
                 constraints.iter().all(|c| {
                     v3(c.normal).dot(p - v3(c.point)) <= 0.0 || !c.forbidden.contains(&seg.child)
@@ -371,23 +453,24 @@ impl SkeletonBinding {
             // visible: the straight line from P to its nearest point on the segment stays
             // inside (crosses no part of the surface)
             let visible = |k: usize| -> bool {
-                let Some(tree) = &tree else { return true };
+                let Some(tree) = tree.as_ref().filter(|_| collect) else {
+                    return true;
+                };
                 let seg = &segments[k];
                 let (_, foot) = segment_distance(p, seg.a, seg.s, seg.len);
-                [foot].iter().all(|&q| {
-                    let d = (q - p).length();
-                    if d <= 1e-6 * size {
-                        return true;
-                    }
-                    let dir = q - p;
-                    tree.ray(p + 1e-3 * dir, dir, 1.0 - 2e-3).is_none()
-                })
+                let d = (foot - p).length();
+                if d <= 1e-6 * size {
+                    return true;
+                }
+                let dir = foot - p;
+                tree.ray(p + 1e-3 * dir, dir, 1.0 - 2e-3).is_none()
             };
-            // the nearest visible bracketing segment unless it is more than twice as far
-            // as the nearest visible one (then that one, α clamped); none visible: the
-            // nearest bracketing (else nearest) segment, counted as occluded
+            // among the visible bracketing segments no more than twice as far as the
+            // nearest visible one, the nearest in units of the segment's radius; none:
+            // that nearest visible one (α clamped); none visible: the nearest bracketing
+            // (else nearest) segment, counted as occluded
             let mut nearest_visible: Option<(bool, f64, usize)> = None;
-            let mut pick = None;
+            let mut pick: Option<(bool, f64, usize)> = None;
             for &c in &cands {
                 if let Some(nv) = nearest_visible {
                     if c.1 > 2.0 * nv.1 + eps {
@@ -400,8 +483,24 @@ impl SkeletonBinding {
                 if nearest_visible.is_none() {
                     nearest_visible = Some(c);
                 }
-                if c.0 {
+                if !c.0 {
+                    continue;
+                }
+                if collect && alts.len() < MAX_ALTERNATIVES {
+                    // unary cost of the regularisation: distance over the nearest visible
+                    // one, plus the trunk bias
+                    let near = nearest_visible.map_or(c.1, |n| n.1).max(eps);
+                    alts.push(Cand {
+                        seg: c.2,
+                        cost: c.1 / near + TRUNK_BIAS * segments[c.2].depth as f64,
+                        bracketed: true,
+                    });
+                }
+                if pick.is_none_or(|q| c.1 * scale[c.2] < q.1 * scale[q.2]) {
                     pick = Some(c);
+                }
+                if !collect {
+                    // pass 1 ranks by plain distance: the first is the nearest
                     break;
                 }
             }
@@ -413,24 +512,128 @@ impl SkeletonBinding {
                     (c.2, c.0, true)
                 }
             };
-            out.occluded = occluded;
+            out.seg = chosen;
             out.bracketed = bracketed;
-            let seg = &segments[chosen];
-            out.segment = seg.child as u32;
-            let d0 = segment_distance(p, seg.a, seg.s, seg.len).0;
-            let dist: Vec<usize> = seg.dist.clone().collect();
-            let sides: Vec<f64> = dist
+            out.occluded = occluded;
+            if collect && !alts.iter().any(|a| a.seg == chosen) {
+                // a fallback (nothing visible brackets the vertex): no alternative
+                alts.push(Cand {
+                    seg: chosen,
+                    cost: 2.0,
+                    bracketed,
+                });
+            }
+            (out, alts)
+        };
+        let choose_all = |scale: &[f64], collect: bool| -> Vec<(Choice, Vec<Cand>)> {
+            (0..verts.len())
+                .into_par_iter()
+                .with_min_len(64)
+                .map(|v| choose(v, scale, collect))
+                .collect()
+        };
+        // Pass 1 (no visibility rays): nearest bracketing segment by plain distance, for
+        // the segment radii; pass 2: distances in units of each segment's radius (the
+        // median distance of its pass-1 vertices), so that a thick torso keeps its flank
+        // against a thin limb whose bone is nearer, with visibility and the candidates
+        // of the regularisation.
+        let first = choose_all(&vec![1.0; segments.len()], false);
+        let scale = segment_scales(
+            &segments,
+            &first
                 .iter()
-                .map(|&kd| frames[kd].side(p.to_array()))
-                .collect();
-            let weights = branch_weights(&sides);
-            for (g, &kd) in dist.iter().enumerate() {
-                let (mut t, oblique) = map_term(p, &frames[seg.prox], &frames[kd], seg.s, seg.len);
-                out.oblique += oblique as usize;
-                t.pair = (first_pair[seg.child] + g) as u32;
-                t.weight = weights[g];
-                t.d0 = d0;
-                out.terms.push(t);
+                .map(|(c, _)| (c.seg, c.bracketed && !c.occluded))
+                .collect::<Vec<_>>(),
+            verts,
+        );
+        drop(first);
+        let (mut choices, alts): (Vec<Choice>, Vec<Vec<Cand>>) =
+            choose_all(&scale, true).into_iter().unzip();
+        let nb = Neighbours::new(verts.len(), control.faces());
+        let compat = compatibility(&segments, 1e-6 * size);
+        let ns = segments.len();
+        report.regularised = regularise(&nb, &compat, &alts, &mut choices);
+        // seam blending: around edges between segments that share no joint
+        let labels: Vec<usize> = choices.iter().map(|c| c.seg).collect();
+        // blend radius: a continuous function of the position (the distance to the
+        // nearest segment), so that neighbours on either side of a seam agree on it
+        let radius: Vec<f64> = (0..verts.len())
+            .into_par_iter()
+            .with_min_len(256)
+            .map(|v| {
+                let p = dv(verts[v]);
+                SEAM_WIDTH
+                    * segments
+                        .iter()
+                        .map(|seg| segment_distance(p, seg.a, seg.s, seg.len).0)
+                        .fold(f64::INFINITY, f64::min)
+            })
+            .collect();
+        let blend = seam_weights(verts, &nb, &labels, |a, b| compat[a * ns + b], &radius);
+        report.seam_edges = blend.seam_edges;
+        let attach = |v: usize| -> Out {
+            let p = dv(verts[v]);
+            let ch = choices[v];
+            let mut out = Out {
+                bracketed: ch.bracketed,
+                occluded: ch.occluded,
+                constrained: ch.constrained,
+                unconstrained: ch.unconstrained,
+                ..Default::default()
+            };
+            out.segment = segments[ch.seg].child as u32;
+            // the own segment first, then the seam blend's others that no constraint
+            // plane forbids here
+            let mut mix: Vec<(usize, f64)> = if blend.weights[v].is_empty() {
+                vec![(ch.seg, 1.0)]
+            } else {
+                blend.weights[v]
+                    .iter()
+                    .copied()
+                    .filter(|&(k, _)| {
+                        k == ch.seg
+                            || constraints.iter().all(|c| {
+                                v3(c.normal).dot(p - v3(c.point)) <= 0.0
+                                    || !c.forbidden.contains(&segments[k].child)
+                            })
+                    })
+                    .collect()
+            };
+            let total: f64 = mix.iter().map(|m| m.1).sum();
+            for m in &mut mix {
+                m.1 /= total;
+            }
+            out.seam_blended = mix.len() > 1;
+            for &(k, wk) in &mix {
+                let seg = &segments[k];
+                let d0 = segment_distance(p, seg.a, seg.s, seg.len).0;
+                let dist: Vec<usize> = seg.dist.clone().collect();
+                let sides: Vec<f64> = dist
+                    .iter()
+                    .map(|&kd| frames[kd].side(p.to_array()))
+                    .collect();
+                let weights = branch_weights(&sides);
+                for (g, &kd) in dist.iter().enumerate() {
+                    let (mut t, oblique) =
+                        map_term(p, &frames[seg.prox], &frames[kd], seg.s, seg.len);
+                    if k == ch.seg {
+                        out.oblique += oblique as usize;
+                        out.branch_blended |= dist.len() > 1;
+                    }
+                    t.pair = (first_pair[seg.child] + g) as u32;
+                    t.weight = wk * weights[g];
+                    t.d0 = d0;
+                    // the seam blend's small contributions are dropped (speed)
+                    if k == ch.seg || t.weight >= MIN_SEAM_TERM {
+                        out.terms.push(t);
+                    }
+                }
+            }
+            if out.seam_blended {
+                let total: f64 = out.terms.iter().map(|t| t.weight).sum();
+                for t in &mut out.terms {
+                    t.weight /= total;
+                }
             }
             out
         };
@@ -450,7 +653,8 @@ impl SkeletonBinding {
             report.constrained += o.constrained as usize;
             report.unconstrained += o.unconstrained as usize;
             report.oblique += o.oblique;
-            report.branch_blended += (o.terms.len() > 1) as usize;
+            report.branch_blended += o.branch_blended as usize;
+            report.seam_blended += o.seam_blended as usize;
             report.per_segment[o.segment as usize] += 1;
             segment.push(o.segment);
             terms.extend(o.terms);
@@ -519,6 +723,116 @@ impl SkeletonBinding {
         self.size
     }
 }
+
+/// #S×#S: whether two segments meet at a joint plane (one's child joint is the other's
+/// parent joint), are the same segment, or coincide (both ends within `tol`).
+fn compatibility(segments: &[Segment], tol: f64) -> Vec<bool> {
+    let ns = segments.len();
+    let close = |a: DVec3, b: DVec3| (a - b).length() <= tol;
+    let mut compat = vec![false; ns * ns];
+    for (k, sk) in segments.iter().enumerate() {
+        for (l, sl) in segments.iter().enumerate() {
+            compat[k * ns + l] = k == l
+                || sk.child == sl.parent
+                || sl.child == sk.parent
+                || (close(sk.a, sl.a) && close(sk.b, sl.b));
+        }
+    }
+    compat
+}
+
+/// Mesh regularisation of the attachment (beyond the paper). Two vertices joined by a
+/// mesh edge should be attached to the same segment or to segments that meet at a joint
+/// (one's child joint is the other's parent joint; coincident joints count as one):
+/// only then does the edge cross a joint plane the deformation is seamless across.
+/// Iterated conditional modes over the vertices in index order (deterministic): each
+/// vertex takes, among its visible candidates `alts`, the one minimising
+/// `cost + CONFLICT_COST · (neighbours on segments sharing no joint with it)`; the total
+/// energy decreases strictly, so the sweeps end. Returns the number of vertices moved.
+fn regularise(
+    nb: &Neighbours,
+    compat: &[bool],
+    alts: &[Vec<Cand>],
+    choices: &mut [Choice],
+) -> usize {
+    let n = choices.len();
+    let ns = (compat.len() as f64).sqrt().round() as usize;
+    let nbr = |v: usize| nb.of(v).iter().map(|&w| w as usize);
+    let initial: Vec<usize> = choices.iter().map(|c| c.seg).collect();
+    for _ in 0..MAX_SWEEPS {
+        let mut changed = 0;
+        for v in 0..n {
+            if alts[v].len() < 2 {
+                continue;
+            }
+            let energy = |k: usize| {
+                nbr(v).filter(|&w| !compat[k * ns + choices[w].seg]).count() as f64 * CONFLICT_COST
+            };
+            let cur = choices[v].seg;
+            let cur_cost = alts[v]
+                .iter()
+                .find(|c| c.seg == cur)
+                .map_or(2.0, |c| c.cost);
+            let mut best = (cur_cost + energy(cur), cur, choices[v].bracketed);
+            for c in &alts[v] {
+                if c.seg == cur {
+                    continue;
+                }
+                let e = c.cost + energy(c.seg);
+                if e < best.0 - 1e-9 {
+                    best = (e, c.seg, c.bracketed);
+                }
+            }
+            if best.1 != cur {
+                choices[v].seg = best.1;
+                choices[v].bracketed = best.2;
+                changed += 1;
+            }
+        }
+        if changed == 0 {
+            break;
+        }
+    }
+    (0..n).filter(|&v| choices[v].seg != initial[v]).count()
+}
+
+/// Ranking factor per segment (#segments): `1 / r_k` with `r_k` the median distance to
+/// segment `k` of the vertices `first` attached to it cleanly (`(segment index, clean)`
+/// per vertex); segments with fewer than [`MIN_RADIUS_SAMPLES`] clean vertices take the
+/// median radius of all segments. All factors are scaled so that the median is 1.
+fn segment_scales(segments: &[Segment], first: &[(usize, bool)], verts: &[[f32; 3]]) -> Vec<f64> {
+    let mut samples: Vec<Vec<f64>> = vec![Vec::new(); segments.len()];
+    for (v, &(k, clean)) in first.iter().enumerate() {
+        if clean {
+            let seg = &segments[k];
+            samples[k].push(segment_distance(dv(verts[v]), seg.a, seg.s, seg.len).0);
+        }
+    }
+    let median = |x: &mut Vec<f64>| -> f64 {
+        x.sort_by(f64::total_cmp);
+        x[x.len() / 2]
+    };
+    let radius: Vec<Option<f64>> = samples
+        .iter_mut()
+        .map(|x| {
+            (x.len() >= MIN_RADIUS_SAMPLES)
+                .then(|| median(x))
+                .filter(|r| *r > 0.0)
+        })
+        .collect();
+    let mut known: Vec<f64> = radius.iter().flatten().copied().collect();
+    if known.is_empty() {
+        return vec![1.0; segments.len()];
+    }
+    let typical = median(&mut known);
+    radius
+        .iter()
+        .map(|r| typical / r.unwrap_or(typical))
+        .collect()
+}
+
+/// Segments with fewer cleanly attached vertices than this take the typical radius.
+const MIN_RADIUS_SAMPLES: usize = 8;
 
 /// Weights over the distal planes from the rest signed distances `sides` (#G):
 /// `w_g ∝ Π_{h≠g} side_h²`, so a vertex on plane `g` takes `w_g = 1`.
@@ -753,6 +1067,136 @@ mod tests {
             "the arm's own vertices are on the arm"
         );
         assert!(b.report().occluded == 0, "{:?}", b.report());
+    }
+
+    /// A torso (radius 0.5 about the y axis) with an arm fused along its side: a smooth
+    /// ridge of the surface around the arm bone at `x = 0.58`, between `y = 0.3` and
+    /// `1.8`, one closed surface with no wall between torso and arm (so every straight
+    /// line from the torso's flank to the arm bone stays inside). Returns the mesh and,
+    /// per vertex, its angle from the arm's side.
+    fn fused_torso_and_arm() -> (TriMesh, Vec<f64>) {
+        let (around, along) = (64u32, 48u32);
+        let (y0, y1) = (-0.2, 2.2);
+        let ridge = |y: f64| {
+            let t = ((y - 0.3) / 1.5).clamp(0.0, 1.0);
+            0.22 * (std::f64::consts::PI * t).sin().powf(0.3)
+        };
+        let mut v = Vec::new();
+        let mut angle = Vec::new();
+        for k in 0..=along {
+            let y = y0 + (y1 - y0) * k as f64 / along as f64;
+            for j in 0..around {
+                let t = std::f64::consts::TAU * j as f64 / around as f64;
+                let a = if t > std::f64::consts::PI {
+                    t - std::f64::consts::TAU
+                } else {
+                    t
+                };
+                let r = 0.5 + ridge(y) * (-(a / 0.3).powi(2)).exp();
+                v.push([(r * t.cos()) as f32, y as f32, (-r * t.sin()) as f32]);
+                angle.push(a.abs());
+            }
+        }
+        let mut f = Vec::new();
+        for k in 0..along {
+            for j in 0..around {
+                let a = k * around + j;
+                let b = k * around + (j + 1) % around;
+                f.push([a, b, b + around]);
+                f.push([a, b + around, a + around]);
+            }
+        }
+        let c0 = v.len() as u32;
+        v.push([0.0, y0 as f32, 0.0]);
+        v.push([0.0, y1 as f32, 0.0]);
+        angle.extend([std::f64::consts::PI; 2]);
+        let top = along * around;
+        for j in 0..around {
+            let jn = (j + 1) % around;
+            f.push([c0, jn, j]);
+            f.push([c0 + 1, top + j, top + jn]);
+        }
+        (TriMesh::new(v, f).unwrap(), angle)
+    }
+
+    #[test]
+    fn a_thick_torso_keeps_its_flank_against_an_arm_fused_beside_it() {
+        // root → spine (the hub, at shoulder height) → neck, spine → shoulder → elbow →
+        // hand (the arm hangs straight down inside the ridge). The torso's flank is nearer the arm bone (≈0.3) than its
+        // own (0.5), bracketed by the arm's planes and visible from it through the fused
+        // interior: nearest-visible alone puts it on the arm.
+        let (mesh, angle) = fused_torso_and_arm();
+        let s = Skeleton::new(
+            ["root", "spine", "neck", "shoulder", "elbow", "hand"]
+                .map(String::from)
+                .to_vec(),
+            vec![None, Some(0), Some(1), Some(1), Some(3), Some(4)],
+            vec![
+                [0.0, -0.1, 0.0],
+                [0.0, 1.7, 0.0],
+                [0.0, 0.5, 0.0],
+                [0.58, 0.0, 0.0],
+                [0.0, -0.7, 0.0],
+                [0.0, -0.7, 0.0],
+            ],
+            None,
+        )
+        .unwrap();
+        let b = SkeletonBinding::bind(&mesh, &s, &[]).unwrap();
+        let arm = |v: usize| matches!(b.segments()[v], 4 | 5);
+        let n = mesh.n_vertices();
+        // the torso: beyond 40° from the ridge (the ridge is down to 0.1% of its height),
+        // below y = 1.1 — higher up, beside the upper arm, the flank lies on the arm's side
+        // of the hub's 45° branch plane and only the arm brackets it (a known limit)
+        let torso: Vec<usize> = (0..n)
+            .filter(|&v| angle[v] > 0.7 && mesh.vertices()[v][1] < 1.1)
+            .collect();
+        let near_bone = |v: usize| {
+            let p = dv(mesh.vertices()[v]);
+            (p.y > 0.35 && p.y < 1.65).then(|| (p - DVec3::new(0.58, p.y, 0.0)).length())
+        };
+        let fooled = torso
+            .iter()
+            .filter(|&&v| near_bone(v).is_some_and(|d| d < 0.45))
+            .count();
+        assert!(
+            fooled > 20,
+            "the test needs torso vertices nearer the arm bone: {fooled}"
+        );
+        let on_arm: Vec<usize> = torso.iter().copied().filter(|&v| arm(v)).collect();
+        assert!(on_arm.is_empty(), "torso vertices on the arm: {on_arm:?}");
+        // the ridge's crest below the shoulder's (oblique) joint plane is the arm's
+        let crest = (0..n)
+            .filter(|&v| angle[v] < 0.05 && mesh.vertices()[v][1] < 1.3 && near_bone(v).is_some())
+            .collect::<Vec<_>>();
+        assert!(
+            !crest.is_empty() && crest.iter().all(|&v| arm(v)),
+            "{:?} crest on {:?}",
+            b.report(),
+            crest.iter().map(|&v| b.segments()[v]).collect::<Vec<_>>()
+        );
+        // the seam between torso and arm (segments that share no joint) is blended
+        let r = b.report();
+        assert!(r.seam_edges > 0 && r.seam_blended > 0, "{r:?}");
+        // exact at rest, and no tear when the arm swings 6° forward (an arm fused along
+        // its whole length cannot swing far; without the seam blend this stretches an
+        // edge to ≈3.9×)
+        let rest = b.deform(&Pose::rest(&s)).unwrap();
+        for (p, q) in rest.iter().zip(mesh.vertices()) {
+            assert!(dist(*p, *q) <= 1e-6 * mesh.diagonal());
+        }
+        let mut rots = Pose::rest(&s).rotations().to_vec();
+        rots[3] = DQuat::from_rotation_x(0.1).to_array();
+        let out = b.deform(&Pose::new(rots, [0.0; 3], None).unwrap()).unwrap();
+        let mut worst: f64 = 1.0;
+        for f in mesh.faces() {
+            for e in 0..3 {
+                let (i, j) = (f[e] as usize, f[(e + 1) % 3] as usize);
+                let l0 = dist(mesh.vertices()[i], mesh.vertices()[j]);
+                worst = worst.max(dist(out[i], out[j]) / l0);
+            }
+        }
+        assert!(worst < 2.0, "edge stretch {worst}");
     }
 
     #[test]
