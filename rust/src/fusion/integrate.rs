@@ -410,12 +410,42 @@ fn normals_and_weights(params: &FusionParams, patch: &Patch<'_>) -> (Vec<[f32; 3
     (normals, vw)
 }
 
+/// Buffers kept from one patch to the next (for their capacity: a patch's prepared
+/// triangles are tens of MB, and fresh pages cost more than filling them).
+#[derive(Default)]
+pub struct Scratch {
+    preps: Vec<Option<Prep>>,
+}
+
+impl std::fmt::Debug for Scratch {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "Scratch({} triangles)", self.preps.capacity())
+    }
+}
+
+impl Clone for Scratch {
+    /// A fresh, empty scratch (only capacity is ever kept).
+    fn clone(&self) -> Self {
+        Scratch::default()
+    }
+}
+
 /// Integrate one patch into `grid` (SPEC §3 steps 1–2). Deterministic for any
 /// thread count.
 pub fn integrate_patch(
     grid: &mut SparseGrid,
     params: &FusionParams,
     patch: &Patch<'_>,
+) -> Result<IntegrateReport> {
+    integrate_patch_with(grid, params, patch, &mut Scratch::default())
+}
+
+/// [`integrate_patch`] reusing `scratch`'s buffers.
+pub fn integrate_patch_with(
+    grid: &mut SparseGrid,
+    params: &FusionParams,
+    patch: &Patch<'_>,
+    scratch: &mut Scratch,
 ) -> Result<IntegrateReport> {
     let (vs, fs) = (patch.vertices, patch.faces);
     let h = params.voxel_size;
@@ -431,136 +461,133 @@ pub fn integrate_patch(
     let (normals, vw) = normals_and_weights(params, patch);
 
     // 1. prepare triangles (None = skipped)
-    let preps: Vec<Option<Prep>> = fs
-        .par_iter()
-        .with_min_len(1024)
-        .map(|f| {
-            let p = [
-                dv(vs[f[0] as usize]),
-                dv(vs[f[1] as usize]),
-                dv(vs[f[2] as usize]),
-            ];
-            let n = [
-                dv(normals[f[0] as usize]),
-                dv(normals[f[1] as usize]),
-                dv(normals[f[2] as usize]),
-            ];
-            let w = [vw[f[0] as usize], vw[f[1] as usize], vw[f[2] as usize]];
-            if n.iter().any(|n| n.length_squared() < 0.25) || w.iter().all(|&w| w <= 0.0) {
-                return None;
+    let preps = &mut scratch.preps;
+    preps.clear();
+    preps.par_extend(fs.par_iter().with_min_len(1024).map(|f| {
+        let p = [
+            dv(vs[f[0] as usize]),
+            dv(vs[f[1] as usize]),
+            dv(vs[f[2] as usize]),
+        ];
+        let n = [
+            dv(normals[f[0] as usize]),
+            dv(normals[f[1] as usize]),
+            dv(normals[f[2] as usize]),
+        ];
+        let w = [vw[f[0] as usize], vw[f[1] as usize], vw[f[2] as usize]];
+        if n.iter().any(|n| n.length_squared() < 0.25) || w.iter().all(|&w| w <= 0.0) {
+            return None;
+        }
+        let nv = NvTriangle::new(p[0], p[1], p[2], n[0], n[1], n[2]);
+        let l = nv.n0.length();
+        if !(l > 0.0 && l.is_finite()) {
+            return None;
+        }
+        let mut lo = DVec3::splat(f64::INFINITY);
+        let mut hi = DVec3::splat(f64::NEG_INFINITY);
+        for k in 0..3 {
+            for s in [-dmax, dmax] {
+                let q = p[k] + n[k] * s;
+                lo = lo.min(q);
+                hi = hi.max(q);
             }
-            let nv = NvTriangle::new(p[0], p[1], p[2], n[0], n[1], n[2]);
-            let l = nv.n0.length();
-            if !(l > 0.0 && l.is_finite()) {
-                return None;
-            }
-            let mut lo = DVec3::splat(f64::INFINITY);
-            let mut hi = DVec3::splat(f64::NEG_INFINITY);
-            for k in 0..3 {
-                for s in [-dmax, dmax] {
-                    let q = p[k] + n[k] * s;
-                    lo = lo.min(q);
-                    hi = hi.max(q);
+        }
+        let unit_n = nv.n0 / l;
+        let mean = n[0] + n[1] + n[2];
+        let u = if mean.length_squared() > 1e-12 {
+            mean.normalize()
+        } else {
+            unit_n
+        };
+        let tilt = n
+            .iter()
+            .map(|n| (n.length_squared() - n.dot(u).powi(2)).max(0.0).sqrt())
+            .fold(0.0, f64::max);
+        let reach = dmax * tilt * (1.0 + 1e-9) + 1e-9 * h;
+        let cos = u.dot(unit_n);
+        let (tn, height) = if cos >= 0.5 {
+            let tan = (1.0 - cos * cos).max(0.0).sqrt() / cos;
+            (
+                nv.n0 / u.dot(nv.n0),
+                dmax * (1.0 + tilt * tan) * (1.0 + 1e-9) + 1e-9 * h,
+            )
+        } else {
+            (DVec3::ZERO, f64::INFINITY)
+        };
+        let ud = [0.0, u.dot(nv.e1), u.dot(nv.e2)];
+        let uslab = [
+            ud.iter().copied().fold(f64::INFINITY, f64::min) - dmax * (1.0 + 1e-9) - 1e-9 * h,
+            ud.iter().copied().fold(f64::NEG_INFINITY, f64::max) + dmax * (1.0 + 1e-9) + 1e-9 * h,
+        ];
+        // outward edge normals of the triangle seen along u
+        let side = u.dot(nv.n0);
+        let mut m = [DVec3::ZERO; 3];
+        let mut mc = [0.0; 3];
+        if side.abs() > 1e-9 * l {
+            let sgn = side.signum();
+            for (e, (from, dir)) in [
+                (DVec3::ZERO, nv.e1),
+                (nv.e1, nv.e2 - nv.e1),
+                (nv.e2, -nv.e2),
+            ]
+            .into_iter()
+            .enumerate()
+            {
+                let mm = dir.cross(u) * sgn;
+                let ml = mm.length();
+                if ml > 1e-12 * dir.length() && ml > 0.0 {
+                    m[e] = mm / ml;
+                    mc[e] = m[e].dot(from);
                 }
             }
-            let unit_n = nv.n0 / l;
-            let mean = n[0] + n[1] + n[2];
-            let u = if mean.length_squared() > 1e-12 {
-                mean.normalize()
-            } else {
-                unit_n
-            };
-            let tilt = n
-                .iter()
-                .map(|n| (n.length_squared() - n.dot(u).powi(2)).max(0.0).sqrt())
-                .fold(0.0, f64::max);
-            let reach = dmax * tilt * (1.0 + 1e-9) + 1e-9 * h;
-            let cos = u.dot(unit_n);
-            let (tn, height) = if cos >= 0.5 {
-                let tan = (1.0 - cos * cos).max(0.0).sqrt() / cos;
-                (
-                    nv.n0 / u.dot(nv.n0),
-                    dmax * (1.0 + tilt * tan) * (1.0 + 1e-9) + 1e-9 * h,
-                )
-            } else {
-                (DVec3::ZERO, f64::INFINITY)
-            };
-            let ud = [0.0, u.dot(nv.e1), u.dot(nv.e2)];
-            let uslab = [
-                ud.iter().copied().fold(f64::INFINITY, f64::min) - dmax * (1.0 + 1e-9) - 1e-9 * h,
-                ud.iter().copied().fold(f64::NEG_INFINITY, f64::max)
-                    + dmax * (1.0 + 1e-9)
-                    + 1e-9 * h,
-            ];
-            // outward edge normals of the triangle seen along u
-            let side = u.dot(nv.n0);
-            let mut m = [DVec3::ZERO; 3];
-            let mut mc = [0.0; 3];
-            if side.abs() > 1e-9 * l {
-                let sgn = side.signum();
-                for (e, (from, dir)) in [
-                    (DVec3::ZERO, nv.e1),
-                    (nv.e1, nv.e2 - nv.e1),
-                    (nv.e2, -nv.e2),
-                ]
-                .into_iter()
-                .enumerate()
-                {
-                    let mm = dir.cross(u) * sgn;
-                    let ml = mm.length();
-                    if ml > 1e-12 * dir.length() && ml > 0.0 {
-                        m[e] = mm / ml;
-                        mc[e] = m[e].dot(from);
-                    }
-                }
+        }
+        // bounding box of the (clipped) normal volume: the 6-point box ∩ the prism
+        let tlo = p[0].min(p[1]).min(p[2]);
+        let thi = p[0].max(p[1]).max(p[2]);
+        let slab = u.abs() * dmax + DVec3::splat(reach);
+        let lo = (lo.max(tlo - slab) / h).ceil();
+        let hi = (hi.min(thi + slab) / h).floor();
+        let l2 = l * l;
+        let abs_n = u.abs();
+        let axis = if abs_n.x >= abs_n.y && abs_n.x >= abs_n.z {
+            0
+        } else if abs_n.y >= abs_n.z {
+            1
+        } else {
+            2
+        };
+        let mut cons = [(DVec3::ZERO, 0.0, 0.0); 7];
+        cons[0] = (u, uslab[1], 0.0);
+        cons[1] = (-u, -uslab[0], 0.0);
+        let mut nc = 2;
+        if tn != DVec3::ZERO {
+            cons[2] = (tn, height, 0.0);
+            cons[3] = (-tn, height, 0.0);
+            nc = 4;
+        }
+        for e in 0..3 {
+            if m[e] != DVec3::ZERO {
+                cons[nc] = (m[e], mc[e], 1.0);
+                nc += 1;
             }
-            // bounding box of the (clipped) normal volume: the 6-point box ∩ the prism
-            let tlo = p[0].min(p[1]).min(p[2]);
-            let thi = p[0].max(p[1]).max(p[2]);
-            let slab = u.abs() * dmax + DVec3::splat(reach);
-            let lo = (lo.max(tlo - slab) / h).ceil();
-            let hi = (hi.min(thi + slab) / h).floor();
-            let l2 = l * l;
-            let abs_n = u.abs();
-            let axis = if abs_n.x >= abs_n.y && abs_n.x >= abs_n.z {
-                0
-            } else if abs_n.y >= abs_n.z {
-                1
-            } else {
-                2
-            };
-            let mut cons = [(DVec3::ZERO, 0.0, 0.0); 7];
-            cons[0] = (u, uslab[1], 0.0);
-            cons[1] = (-u, -uslab[0], 0.0);
-            let mut nc = 2;
-            if tn != DVec3::ZERO {
-                cons[2] = (tn, height, 0.0);
-                cons[3] = (-tn, height, 0.0);
-                nc = 4;
-            }
-            for e in 0..3 {
-                if m[e] != DVec3::ZERO {
-                    cons[nc] = (m[e], mc[e], 1.0);
-                    nc += 1;
-                }
-            }
-            Some(Prep {
-                nv,
-                unit_n,
-                g: [nv.e2.cross(nv.n0) / l2, nv.n0.cross(nv.e1) / l2],
-                alt: [
-                    l / (nv.e2 - nv.e1).length(),
-                    l / nv.e2.length(),
-                    l / nv.e1.length(),
-                ],
-                rows: Rows::new(axis, nv.va, h, &cons[..nc]),
-                reach,
-                w,
-                lo: [lo.x as i64, lo.y as i64, lo.z as i64],
-                hi: [hi.x as i64, hi.y as i64, hi.z as i64],
-            })
+        }
+        Some(Prep {
+            nv,
+            unit_n,
+            g: [nv.e2.cross(nv.n0) / l2, nv.n0.cross(nv.e1) / l2],
+            alt: [
+                l / (nv.e2 - nv.e1).length(),
+                l / nv.e2.length(),
+                l / nv.e1.length(),
+            ],
+            rows: Rows::new(axis, nv.va, h, &cons[..nc]),
+            reach,
+            w,
+            lo: [lo.x as i64, lo.y as i64, lo.z as i64],
+            hi: [hi.x as i64, hi.y as i64, hi.z as i64],
         })
-        .collect();
+    }));
+    let preps: &[Option<Prep>] = preps;
     report.skipped_triangles = preps.iter().filter(|p| p.is_none()).count();
     let (mut glo, mut ghi) = ([i64::MAX; 3], [i64::MIN; 3]);
     for p in preps.iter().flatten() {
@@ -580,20 +607,18 @@ pub fn integrate_patch(
         .enumerate()
         .with_min_len(1024)
         .flat_map_iter(|(t, p)| {
-            let mut out = Vec::new();
-            if let Some(p) = p {
-                if p.lo.iter().zip(&p.hi).all(|(l, h)| l <= h) {
-                    let (bl, bh) = (p.lo.map(|x| x >> 3), p.hi.map(|x| x >> 3));
-                    for bz in bl[2]..=bh[2] {
-                        for by in bl[1]..=bh[1] {
-                            for bx in bl[0]..=bh[0] {
-                                out.push((block_key([bx, by, bz]), t as u32));
-                            }
-                        }
-                    }
+            // the blocks the box touches (none when the box is empty or skipped)
+            let (bl, bh) = match p {
+                Some(p) if p.lo.iter().zip(&p.hi).all(|(l, h)| l <= h) => {
+                    (p.lo.map(|x| x >> 3), p.hi.map(|x| x >> 3))
                 }
-            }
-            out
+                _ => ([0; 3], [-1; 3]),
+            };
+            (bl[2]..=bh[2]).flat_map(move |bz| {
+                (bl[1]..=bh[1]).flat_map(move |by| {
+                    (bl[0]..=bh[0]).map(move |bx| (block_key([bx, by, bz]), t as u32))
+                })
+            })
         })
         .collect();
     pairs.par_sort_unstable();
@@ -616,140 +641,146 @@ pub fn integrate_patch(
     let cands: Vec<TaskOut> = tasks
         .par_iter()
         .enumerate()
-        .map(|(ti, &(_, key, s, e))| {
-            let b = super::sparse_grid::key_block(key);
-            let base = [b[0] * BLOCK, b[1] * BLOCK, b[2] * BLOCK];
-            let mut best: Vec<Option<Cand>> = vec![None; BLOCK_VOXELS];
-            let (mut visits, mut solves) = (0usize, 0usize);
-            // Two phases: first every triangle maps the voxels that lie inside its
-            // prism seen along its axis (that root is usually the nearest and makes the
-            // bound tight); the voxels in the margins are deferred, in order, and
-            // mapped after.
-            let mut deferred: Vec<(u32, u16)> = Vec::new();
-            let solve = |t: usize, li: usize, best: &mut [Option<Cand>], solves: &mut usize| {
-                let p = preps[t].as_ref().expect("binned triangles exist");
-                let x = [li % 8, (li / 8) % 8, li / 64];
-                let c = [0, 1, 2].map(|a| base[a] + x[a] as i64);
-                let q = DVec3::new(c[0] as f64, c[1] as f64, c[2] as f64) * h;
-                let r = q - p.nv.va;
-                let bound = match best[li] {
-                    None => dmax,
-                    Some(c) => {
-                        // exact: dist(q, T) ≤ |q − S| ≤ |d|, and dist(q, T) is at least
-                        // the plane distance and the in-plane distance to the nearest
-                        // violated edge line
-                        let bound = c.d.abs();
-                        let pd = p.unit_n.dot(r);
-                        let (bb, gg) = (r.dot(p.g[0]), r.dot(p.g[1]));
-                        let aa = 1.0 - bb - gg;
-                        let out = (-aa * p.alt[0])
-                            .max(-bb * p.alt[1])
-                            .max(-gg * p.alt[2])
-                            .max(0.0);
-                        if pd * pd + out * out > bound * bound {
-                            return;
+        .map_init(
+            || (vec![None; BLOCK_VOXELS], Vec::new()),
+            |(best, deferred): &mut (Vec<Option<Cand>>, Vec<(u32, u16)>), (ti, &(_, key, s, e))| {
+                let b = super::sparse_grid::key_block(key);
+                let base = [b[0] * BLOCK, b[1] * BLOCK, b[2] * BLOCK];
+                let (mut visits, mut solves) = (0usize, 0usize);
+                // Two phases: first every triangle maps the voxels that lie inside its
+                // prism seen along its axis (that root is usually the nearest and makes the
+                // bound tight); the voxels in the margins are deferred, in order, and
+                // mapped after.
+                let solve = |t: usize, li: usize, best: &mut [Option<Cand>], solves: &mut usize| {
+                    let p = preps[t].as_ref().expect("binned triangles exist");
+                    let x = [li % 8, (li / 8) % 8, li / 64];
+                    let c = [0, 1, 2].map(|a| base[a] + x[a] as i64);
+                    let q = DVec3::new(c[0] as f64, c[1] as f64, c[2] as f64) * h;
+                    let r = q - p.nv.va;
+                    let bound = match best[li] {
+                        None => dmax,
+                        Some(c) => {
+                            // exact: dist(q, T) ≤ |q − S| ≤ |d|, and dist(q, T) is at least
+                            // the plane distance and the in-plane distance to the nearest
+                            // violated edge line
+                            let bound = c.d.abs();
+                            let pd = p.unit_n.dot(r);
+                            let (bb, gg) = (r.dot(p.g[0]), r.dot(p.g[1]));
+                            let aa = 1.0 - bb - gg;
+                            let out = (-aa * p.alt[0])
+                                .max(-bb * p.alt[1])
+                                .max(-gg * p.alt[2])
+                                .max(0.0);
+                            if pd * pd + out * out > bound * bound {
+                                return;
+                            }
+                            bound
                         }
-                        bound
+                    };
+                    *solves += 1;
+                    let Some(c) = p.nv.map(q, bound, 1e-7) else {
+                        return;
+                    };
+                    if best[li].is_some_and(|b| c.d.abs() >= b.d.abs()) {
+                        return;
                     }
-                };
-                *solves += 1;
-                let Some(c) = p.nv.map(q, bound, 1e-7) else {
-                    return;
-                };
-                if best[li].is_some_and(|b| c.d.abs() >= b.d.abs()) {
-                    return;
-                }
-                let g = c.gamma();
-                let w = c.alpha * p.w[0] + c.beta * p.w[1] + g * p.w[2];
-                let n = p.nv.na + p.nv.f1 * c.beta + p.nv.f2 * g;
-                let nl = n.length();
-                if nl.is_nan() || nl <= 0.0 {
-                    return;
-                }
-                best[li] = Some(Cand {
-                    d: c.d,
-                    w: w.max(0.0),
-                    n: n / nl,
-                });
-            };
-            for &(_, t) in &pairs[s..e] {
-                let p = preps[t as usize].as_ref().expect("binned triangles exist");
-                let lo = [0, 1, 2].map(|a| p.lo[a].max(base[a]));
-                let hi = [0, 1, 2].map(|a| p.hi[a].min(base[a] + BLOCK - 1));
-                let rows = &p.rows;
-                let [i, j, k] = rows.ijk;
-                let (nu, nl, nf) = (rows.nu as usize, rows.nl as usize, rows.nf as usize);
-                let (s0, s1) = (1e-9 * h, p.reach);
-                let (kl0, kh0) = (lo[k] as f64, hi[k] as f64);
-                for xi in lo[i]..=hi[i] {
-                    let xif = xi as f64;
-                    // each row at this x_i, for the inside (slack s0) and the margins (s1)
-                    let pre: [[f64; 2]; 7] = std::array::from_fn(|c| {
-                        let r = &rows.row[c];
-                        let v = r[0] + r[1] * xif;
-                        [v + r[3] * s0, v + r[3] * s1]
+                    let g = c.gamma();
+                    let w = c.alpha * p.w[0] + c.beta * p.w[1] + g * p.w[2];
+                    let n = p.nv.na + p.nv.f1 * c.beta + p.nv.f2 * g;
+                    let nl = n.length();
+                    if nl.is_nan() || nl <= 0.0 {
+                        return;
+                    }
+                    best[li] = Some(Cand {
+                        d: c.d,
+                        w: w.max(0.0),
+                        n: n / nl,
                     });
-                    let mut seen = false;
-                    for xj in lo[j]..=hi[j] {
-                        let xjf = xj as f64;
-                        // the prism along this column as x_k ranges: [a0, b0] inside,
-                        // [a1, b1] with the margins
-                        let (mut a0, mut b0, mut a1, mut b1) = (kl0, kh0, kl0, kh0);
-                        for c in 0..nu {
-                            let d = rows.row[c][2] * xjf;
-                            b0 = b0.min(pre[c][0] + d);
-                            b1 = b1.min(pre[c][1] + d);
-                        }
-                        for c in nu..nu + nl {
-                            let d = rows.row[c][2] * xjf;
-                            a0 = a0.max(pre[c][0] + d);
-                            a1 = a1.max(pre[c][1] + d);
-                        }
-                        for c in nu + nl..nu + nl + nf {
-                            let d = rows.row[c][2] * xjf;
-                            if pre[c][0] + d < 0.0 {
-                                b0 = f64::NEG_INFINITY;
+                };
+                for &(_, t) in &pairs[s..e] {
+                    let p = preps[t as usize].as_ref().expect("binned triangles exist");
+                    let lo = [0, 1, 2].map(|a| p.lo[a].max(base[a]));
+                    let hi = [0, 1, 2].map(|a| p.hi[a].min(base[a] + BLOCK - 1));
+                    let rows = &p.rows;
+                    let [i, j, k] = rows.ijk;
+                    let (nu, nl, nf) = (rows.nu as usize, rows.nl as usize, rows.nf as usize);
+                    let (s0, s1) = (1e-9 * h, p.reach);
+                    let (kl0, kh0) = (lo[k] as f64, hi[k] as f64);
+                    for xi in lo[i]..=hi[i] {
+                        let xif = xi as f64;
+                        // each row at this x_i, for the inside (slack s0) and the margins (s1)
+                        let pre: [[f64; 2]; 7] = std::array::from_fn(|c| {
+                            let r = &rows.row[c];
+                            let v = r[0] + r[1] * xif;
+                            [v + r[3] * s0, v + r[3] * s1]
+                        });
+                        let mut seen = false;
+                        for xj in lo[j]..=hi[j] {
+                            let xjf = xj as f64;
+                            // the prism along this column as x_k ranges: [a0, b0] inside,
+                            // [a1, b1] with the margins
+                            let (mut a0, mut b0, mut a1, mut b1) = (kl0, kh0, kl0, kh0);
+                            for c in 0..nu {
+                                let d = rows.row[c][2] * xjf;
+                                b0 = b0.min(pre[c][0] + d);
+                                b1 = b1.min(pre[c][1] + d);
                             }
-                            if pre[c][1] + d < 0.0 {
-                                b1 = f64::NEG_INFINITY;
+                            for c in nu..nu + nl {
+                                let d = rows.row[c][2] * xjf;
+                                a0 = a0.max(pre[c][0] + d);
+                                a1 = a1.max(pre[c][1] + d);
                             }
-                        }
-                        if !matches!(a1.partial_cmp(&b1), Some(Ordering::Less | Ordering::Equal)) {
-                            // the column ranges of a convex prism: past its far side
-                            if seen && nf == 0 && b1 < a1 - 1.0 {
-                                break;
+                            for c in nu + nl..nu + nl + nf {
+                                let d = rows.row[c][2] * xjf;
+                                if pre[c][0] + d < 0.0 {
+                                    b0 = f64::NEG_INFINITY;
+                                }
+                                if pre[c][1] + d < 0.0 {
+                                    b1 = f64::NEG_INFINITY;
+                                }
                             }
-                            continue;
-                        }
-                        seen = true;
-                        let (kl, kh) = (a1.ceil() as i64, b1.floor() as i64);
-                        visits += (kh - kl + 1).max(0) as usize;
-                        let mut x = [0i64; 3];
-                        x[i] = xi - base[i];
-                        x[j] = xj - base[j];
-                        for xk in kl..=kh {
-                            x[k] = xk - base[k];
-                            let li = local_index(x[0], x[1], x[2]);
-                            let xkf = xk as f64;
-                            if xkf >= a0 && xkf <= b0 {
-                                solve(t as usize, li, &mut best, &mut solves);
-                            } else {
-                                deferred.push((t, li as u16));
+                            if !matches!(
+                                a1.partial_cmp(&b1),
+                                Some(Ordering::Less | Ordering::Equal)
+                            ) {
+                                // the column ranges of a convex prism: past its far side
+                                if seen && nf == 0 && b1 < a1 - 1.0 {
+                                    break;
+                                }
+                                continue;
+                            }
+                            seen = true;
+                            let (kl, kh) = (a1.ceil() as i64, b1.floor() as i64);
+                            visits += (kh - kl + 1).max(0) as usize;
+                            let mut x = [0i64; 3];
+                            x[i] = xi - base[i];
+                            x[j] = xj - base[j];
+                            for xk in kl..=kh {
+                                x[k] = xk - base[k];
+                                let li = local_index(x[0], x[1], x[2]);
+                                let xkf = xk as f64;
+                                if xkf >= a0 && xkf <= b0 {
+                                    solve(t as usize, li, best, &mut solves);
+                                } else {
+                                    deferred.push((t, li as u16));
+                                }
                             }
                         }
                     }
                 }
-            }
-            for &(t, li) in &deferred {
-                solve(t as usize, li as usize, &mut best, &mut solves);
-            }
-            let list: Vec<(u16, Cand)> = best
-                .iter()
-                .enumerate()
-                .filter_map(|(li, c)| c.filter(|c| c.w > 0.0).map(|c| (li as u16, c)))
-                .collect();
-            (ti, list, visits, solves)
-        })
+                for &(t, li) in deferred.iter() {
+                    solve(t as usize, li as usize, best, &mut solves);
+                }
+                let list: Vec<(u16, Cand)> = best
+                    .iter()
+                    .enumerate()
+                    .filter_map(|(li, c)| c.filter(|c| c.w > 0.0).map(|c| (li as u16, c)))
+                    .collect();
+                best.fill(None);
+                deferred.clear();
+                (ti, list, visits, solves)
+            },
+        )
         .collect();
     report.visits = cands.iter().map(|c| c.2).sum();
     report.solves = cands.iter().map(|c| c.3).sum();

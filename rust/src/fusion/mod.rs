@@ -32,6 +32,7 @@ pub struct Fusion {
     patches: usize,
     triangles: u64,
     bounds: Option<([f64; 3], [f64; 3])>,
+    scratch: integrate::Scratch,
 }
 
 /// Statistics of a fusion volume.
@@ -82,6 +83,7 @@ impl Fusion {
             patches: 0,
             triangles: 0,
             bounds: None,
+            scratch: Default::default(),
         })
     }
 
@@ -134,7 +136,8 @@ impl Fusion {
             weight,
             confidence,
         };
-        let rep = integrate::integrate_patch(&mut self.grid, &params, &patch)?;
+        let rep =
+            integrate::integrate_patch_with(&mut self.grid, &params, &patch, &mut self.scratch)?;
         self.patches += 1;
         self.triangles += faces.len() as u64;
         for v in vertices {
