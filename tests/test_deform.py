@@ -224,19 +224,19 @@ def test_makehuman_walk_keeps_the_torso_off_the_arms_and_the_seams_closed(shared
     assert not np.any(torso & arm), np.flatnonzero(torso & arm)
     # the seams between segments that share no joint (chest/arm, the two thighs, the
     # face bones) are blended; unblended they tore edges to ~16x over this walk, and
-    # LBS with the artist's weights reaches ~4.1x
+    # LBS with the artist's weights reaches ~4.1x (measured: 2.25)
     r = b.report
     assert r["seam_edges"] > 0 and r["seam_blended"] > 0
     worst = _walk_stretch(shared_data, body, skel, b)
-    assert worst < 3.5, worst
+    assert worst < 2.6, worst
 
 
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="known: a few edges still stretch past 2x over the walk (worst ~2.7x on the "
-    "buttock across the hip's joint plane, a sharp joint like the cylinder's 135-degree "
-    "bend); LBS with the artist's weights reaches ~4.1x",
+    reason="known: a few edges still stretch past 2x over the walk (worst ~2.25x, 8 edges "
+    "sampled every third frame, on the inner thigh inside the blend zone of the seam "
+    "between the two legs); LBS with the artist's weights reaches ~4.1x",
 )
 def test_makehuman_walk_keeps_edges_under_2x(shared_data: Path):
     body, skel, _joints, _weights, b = _makehuman(shared_data)
@@ -284,5 +284,5 @@ def test_rigged_gltf_character_deforms_without_tears(shared_data: Path):
             out = d.deform(pose).astype(np.float64)
             assert np.isfinite(out).all()
             worst[name] = max(worst[name], dq.edge_stretch(rest, out, e))
-    # measured: joint-plane 1.91, LBS with the file's weights 3.81
-    assert worst["jp"] < 2.5 and worst["jp"] < worst["lbs"], worst
+    # measured: joint-plane 1.45, LBS with the file's weights 3.81
+    assert worst["jp"] < 2.0 and worst["jp"] < worst["lbs"], worst

@@ -33,7 +33,7 @@
 //! 3. **Seam blending** (beyond the paper, [`super::seam_blend`]): around the edges that
 //!    still join segments sharing no joint (the armpit, the inner thighs, the face bones
 //!    of one hub) a vertex also carries the terms of the segments nearby on the surface,
-//!    with weights falling continuously to zero over the distance to the nearest bone,
+//!    with weights falling continuously to zero over twice the distance to the nearest bone,
 //!    so those seams stretch instead of tearing ([`BindReport::seam_blended`]).
 //!
 //! Segments with both joints outside the mesh (face bones of a game rig, a tongue in an
@@ -253,8 +253,12 @@ const TRUNK_BIAS: f64 = 0.2;
 /// dropped and the rest renormalised (each term is exact at rest, so the rest pose stays
 /// exact).
 const MIN_SEAM_TERM: f64 = 0.03;
-/// Blend radius around seams in units of the vertex's distance to its segment.
-const SEAM_WIDTH: f64 = 1.0;
+/// Blend radius around seams in units of the vertex's distance to the nearest segment.
+/// Measured on the MakeHuman body (worst edge stretch over CMU 02_01 / 01_01 / 05_06,
+/// smallest walk volume): 1 → 2.68 / 6.3 / 8.0, 0.975; 1.5 → 2.28 / 5.8 / 6.8, 0.967;
+/// 2 → 2.25 / 4.8 / 5.9, 0.957; wider gets worse again (terms reach across the body:
+/// ≈2.4 at 3 and ≈3.8 at 4 over the walk).
+const SEAM_WIDTH: f64 = 2.0;
 /// Sweeps of the regularisation at most (it stops when nothing changes).
 const MAX_SWEEPS: usize = 50;
 

@@ -11,7 +11,7 @@
 //!
 //! * `g_c(v)`: surface distance (Dijkstra along mesh edges, rest lengths) from `v` to
 //!   the nearest seam vertex; `R(v)` the blend radius given by the caller (the
-//!   distance from `v` to the nearest bone: about the limb's thickness there, and a
+//!   distance from `v` to the nearest bone times a constant: about the limb's thickness, a
 //!   continuous function of the position, so both sides of a seam agree on it);
 //! * in the zone `g_c < R`, with `z = 1 − g_c/R`: weight 1 for the vertex's own segment
 //!   and `z · (1 − g_k/R)` for every other segment `k` whose nearest vertex on the
