@@ -224,17 +224,17 @@ def test_makehuman_walk_keeps_the_torso_off_the_arms_and_the_seams_closed(shared
     assert not np.any(torso & arm), np.flatnonzero(torso & arm)
     # the seams between segments that share no joint (chest/arm, the two thighs, the
     # face bones) are blended; unblended they tore edges to ~16x over this walk, and
-    # LBS with the artist's weights reaches ~4.1x (measured: 2.25)
+    # LBS with the artist's weights reaches ~4.1x (measured: 2.08)
     r = b.report
     assert r["seam_edges"] > 0 and r["seam_blended"] > 0
     worst = _walk_stretch(shared_data, body, skel, b)
-    assert worst < 2.6, worst
+    assert worst < 2.4, worst
 
 
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="known: a few edges still stretch past 2x over the walk (worst ~2.25x, 8 edges "
+    reason="known: a few edges still stretch past 2x over the walk (worst ~2.08x, 4 edges "
     "sampled every third frame, on the inner thigh inside the blend zone of the seam "
     "between the two legs); LBS with the artist's weights reaches ~4.1x",
 )

@@ -251,8 +251,10 @@ const CONFLICT_COST: f64 = 1.0;
 const TRUNK_BIAS: f64 = 0.2;
 /// Terms of the seam blend (other segments than the vertex's own) lighter than this are
 /// dropped and the rest renormalised (each term is exact at rest, so the rest pose stays
-/// exact).
-const MIN_SEAM_TERM: f64 = 0.03;
+/// exact). Dropping makes a small jump in the weights: at 3% the MakeHuman walk's worst
+/// edge was 2.25×, at 1% 2.08× (80k terms for 13.4k vertices against 64k), at 0 2.07×
+/// (97k terms).
+const MIN_SEAM_TERM: f64 = 0.01;
 /// Blend radius around seams in units of the vertex's distance to the nearest segment.
 /// Measured on the MakeHuman body (worst edge stretch over CMU 02_01 / 01_01 / 05_06,
 /// smallest walk volume): 1 → 2.68 / 6.3 / 8.0, 0.975; 1.5 → 2.28 / 5.8 / 6.8, 0.967;
