@@ -26,7 +26,6 @@
 //! The result depends only on the order of the patches, never on the thread count.
 
 use std::cmp::Ordering;
-use std::collections::BinaryHeap;
 
 use rayon::prelude::*;
 
@@ -37,7 +36,7 @@ use super::sparse_grid::{
 use crate::error::{Error, Result};
 use crate::geometry::normal_volume::NvTriangle;
 use crate::math::{dv, DVec3};
-use crate::mesh::vertex_normals;
+use crate::mesh::{surface_distances, vertex_normals};
 
 /// Fusion parameters (SPEC §3).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -206,43 +205,16 @@ fn taper_from(g: &EdgeGraph, vertices: &[[f32; 3]], length: f64) -> Vec<f32> {
     if length.is_nan() || length <= 0.0 {
         return vec![1.0; nv];
     }
-    let (deg, adj) = (&g.deg, &g.adj);
-    let mut dist: Vec<f64> = g
-        .boundary
-        .iter()
-        .map(|&b| if b { 0.0 } else { f64::INFINITY })
-        .collect();
-    // multi-source Dijkstra, bounded by `length`
-    #[derive(PartialEq)]
-    struct Item(f64, u32);
-    impl Eq for Item {}
-    impl Ord for Item {
-        fn cmp(&self, o: &Self) -> Ordering {
-            o.0.total_cmp(&self.0).then(o.1.cmp(&self.1))
-        }
-    }
-    impl PartialOrd for Item {
-        fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
-            Some(self.cmp(o))
-        }
-    }
-    let mut heap: BinaryHeap<Item> = (0..nv as u32)
-        .filter(|&v| dist[v as usize] == 0.0)
-        .map(|v| Item(0.0, v))
-        .collect();
-    while let Some(Item(dv_, v)) = heap.pop() {
-        if dv_ > dist[v as usize] {
-            continue;
-        }
-        let pv = dv(vertices[v as usize]);
-        for &u in &adj[deg[v as usize] as usize..deg[v as usize + 1] as usize] {
-            let nd = dv_ + (dv(vertices[u as usize]) - pv).length();
-            if nd < dist[u as usize] && nd < length {
-                dist[u as usize] = nd;
-                heap.push(Item(nd, u));
-            }
-        }
-    }
+    let mut dist = vec![f64::INFINITY; nv];
+    let boundary = (0..nv as u32).filter(|&v| g.boundary[v as usize]);
+    surface_distances(
+        vertices,
+        |v| g.neighbours(v),
+        boundary,
+        length,
+        |_| true,
+        &mut dist,
+    );
     dist.iter().map(|&d| (d / length).min(1.0) as f32).collect()
 }
 

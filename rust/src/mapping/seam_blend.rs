@@ -22,8 +22,7 @@
 //! nothing changes (the cylinder of §7 has no seam). Every term is exact at rest and
 //! the weights sum to 1, so the rest pose stays exact.
 
-use std::cmp::Ordering;
-use std::collections::BinaryHeap;
+use crate::mesh::surface_distances;
 
 /// Vertex neighbours as CSR (`start`: #V+1, `nbr`: neighbour indices).
 pub(crate) struct Neighbours {
@@ -63,68 +62,6 @@ impl Neighbours {
     pub(crate) fn of(&self, v: usize) -> &[u32] {
         &self.nbr[self.start[v]..self.start[v + 1]]
     }
-}
-
-#[derive(PartialEq)]
-struct Item(f64, u32);
-impl Eq for Item {}
-impl Ord for Item {
-    fn cmp(&self, o: &Self) -> Ordering {
-        // min-heap on distance, ties by vertex index (deterministic)
-        o.0.total_cmp(&self.0).then(o.1.cmp(&self.1))
-    }
-}
-impl PartialOrd for Item {
-    fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
-        Some(self.cmp(o))
-    }
-}
-
-/// Surface distances from `sources` (distance 0) along mesh edges, not beyond `limit`
-/// and only through vertices with `inside(v)`; `dist` (#V) is written for reached
-/// vertices (others keep `f64::INFINITY`); returns the reached vertices.
-fn dijkstra(
-    verts: &[[f32; 3]],
-    nb: &Neighbours,
-    sources: &[u32],
-    limit: f64,
-    inside: impl Fn(usize) -> bool,
-    dist: &mut [f64],
-) -> Vec<u32> {
-    let mut heap = BinaryHeap::new();
-    let mut reached = Vec::new();
-    for &s in sources {
-        if dist[s as usize] > 0.0 {
-            dist[s as usize] = 0.0;
-            heap.push(Item(0.0, s));
-        }
-    }
-    while let Some(Item(d, v)) = heap.pop() {
-        let vu = v as usize;
-        if d > dist[vu] {
-            continue;
-        }
-        reached.push(v);
-        let p = verts[vu];
-        for &w in nb.of(vu) {
-            let wu = w as usize;
-            if !inside(wu) {
-                continue;
-            }
-            let q = verts[wu];
-            let e = ((p[0] - q[0]) as f64)
-                .hypot((p[1] - q[1]) as f64)
-                .hypot((p[2] - q[2]) as f64);
-            let nd = d + e;
-            if nd < dist[wu] && nd <= limit {
-                dist[wu] = nd;
-                heap.push(Item(nd, w));
-            }
-        }
-    }
-    reached.sort_unstable();
-    reached.dedup();
-    reached
 }
 
 /// What [`seam_weights`] found.
@@ -170,7 +107,14 @@ pub(crate) fn seam_weights(
     }
     let limit = radius.iter().copied().fold(0.0, f64::max);
     let mut gc = vec![f64::INFINITY; n];
-    let zone = dijkstra(verts, nb, &seam_vertices, limit, |_| true, &mut gc);
+    let zone = surface_distances(
+        verts,
+        |v| nb.of(v),
+        seam_vertices.iter().copied(),
+        limit,
+        |_| true,
+        &mut gc,
+    );
     let in_zone = |v: usize| gc[v] < radius[v];
     let zone: Vec<u32> = zone.into_iter().filter(|&v| in_zone(v as usize)).collect();
     // per label present in the zone: surface distance from its zone vertices
@@ -182,7 +126,14 @@ pub(crate) fn seam_weights(
         let k = by_label[i].0;
         let j = i + by_label[i..].iter().take_while(|e| e.0 == k).count();
         let sources: Vec<u32> = by_label[i..j].iter().map(|e| e.1).collect();
-        let reached = dijkstra(verts, nb, &sources, limit, in_zone, &mut gk);
+        let reached = surface_distances(
+            verts,
+            |v| nb.of(v),
+            sources.iter().copied(),
+            limit,
+            in_zone,
+            &mut gk,
+        );
         for &v in &reached {
             let vu = v as usize;
             if labels[vu] != k && gk[vu] < radius[vu] {

@@ -2,9 +2,11 @@
 //! vertex and face normals (SPEC §1, eq. 1), and topology queries.
 
 mod normals;
+mod surface_distance;
 mod topology;
 mod trimesh;
 
 pub use normals::{face_normals, vertex_normals, vertex_normals_into, NormalReport};
+pub use surface_distance::surface_distances;
 pub use topology::{Topology, VertexFaces};
 pub use trimesh::{Attribute, TriMesh, TriMeshParts};
