@@ -228,39 +228,17 @@ fn drop_small_pieces(mesh: TriMesh, min_faces: usize) -> Result<TriMesh> {
     if min_faces <= 1 {
         return Ok(mesh);
     }
-    // union-find over vertices (faces sharing a vertex are one piece)
-    let mut parent: Vec<u32> = (0..mesh.n_vertices() as u32).collect();
-    fn root(parent: &mut [u32], mut v: u32) -> u32 {
-        while parent[v as usize] != v {
-            let p = parent[parent[v as usize] as usize];
-            parent[v as usize] = p;
-            v = p;
-        }
-        v
-    }
-    for f in mesh.faces() {
-        let a = root(&mut parent, f[0]);
-        for &x in &f[1..] {
-            let b = root(&mut parent, x);
-            if a != b {
-                parent[b as usize] = a;
-            }
-        }
-    }
-    let piece: Vec<u32> = mesh
-        .faces()
-        .iter()
-        .map(|f| root(&mut parent, f[0]))
-        .collect();
-    let mut size = vec![0usize; mesh.n_vertices()];
+    let (pieces, piece) = crate::mesh::face_components(mesh.n_vertices(), mesh.faces());
+    let mut size = vec![0usize; pieces];
     for &r in &piece {
         size[r as usize] += 1;
     }
-    let small = |r: u32| size[r as usize] < min_faces;
-    if !piece.iter().any(|&r| small(r)) || piece.iter().all(|&r| small(r)) {
+    if size.iter().all(|&n| n >= min_faces) || size.iter().all(|&n| n < min_faces) {
         return Ok(mesh);
     }
-    let keep: Vec<usize> = (0..piece.len()).filter(|&f| !small(piece[f])).collect();
+    let keep: Vec<usize> = (0..piece.len())
+        .filter(|&f| size[piece[f] as usize] >= min_faces)
+        .collect();
     mesh.select_faces(&keep, None)
 }
 

@@ -8,5 +8,5 @@ mod trimesh;
 
 pub use normals::{face_normals, vertex_normals, vertex_normals_into, NormalReport};
 pub use surface_distance::surface_distances;
-pub use topology::{Topology, VertexFaces};
+pub use topology::{face_components, Topology, VertexFaces};
 pub use trimesh::{Attribute, TriMesh, TriMeshParts};

@@ -76,6 +76,45 @@ pub struct Topology {
     pub euler_characteristic: i64,
 }
 
+/// Connected pieces of `faces` (#F×3) over `n_vertices` (faces sharing a vertex
+/// connect): `(count, per-face piece id)`, pieces numbered by their first face.
+pub fn face_components(n_vertices: usize, faces: &[[u32; 3]]) -> (usize, Vec<u32>) {
+    // union-find over vertices
+    let mut parent: Vec<u32> = (0..n_vertices as u32).collect();
+    fn root(p: &mut [u32], mut x: u32) -> u32 {
+        while p[x as usize] != x {
+            p[x as usize] = p[p[x as usize] as usize];
+            x = p[x as usize];
+        }
+        x
+    }
+    for f in faces {
+        for &v in &f[1..] {
+            // (the root of f[0] again: the previous union may have moved it)
+            let r0 = root(&mut parent, f[0]);
+            let r = root(&mut parent, v);
+            if r != r0 {
+                let (a, b) = (r0.min(r), r0.max(r));
+                parent[b as usize] = a;
+            }
+        }
+    }
+    let mut comp_of_root = vec![u32::MAX; n_vertices];
+    let mut count = 0;
+    let ids = faces
+        .iter()
+        .map(|f| {
+            let r = root(&mut parent, f[0]) as usize;
+            if comp_of_root[r] == u32::MAX {
+                comp_of_root[r] = count as u32;
+                count += 1;
+            }
+            comp_of_root[r]
+        })
+        .collect();
+    (count, ids)
+}
+
 impl Topology {
     /// Analyse `faces` over `n_vertices` vertices (indices must be in range).
     pub fn new(n_vertices: usize, faces: &[[u32; 3]]) -> Self {
@@ -157,40 +196,13 @@ impl Topology {
             t.boundary_loops.push(chain);
         }
 
-        // components by union-find over vertices
-        let mut parent: Vec<u32> = (0..n_vertices as u32).collect();
-        fn root(p: &mut [u32], mut x: u32) -> u32 {
-            while p[x as usize] != x {
-                p[x as usize] = p[p[x as usize] as usize];
-                x = p[x as usize];
-            }
-            x
-        }
         let mut usedv = vec![false; n_vertices];
         for f in faces {
             for &v in f {
                 usedv[v as usize] = true;
             }
-            for &v in &f[1..] {
-                // (the root of f[0] again: the previous union may have moved it)
-                let r0 = root(&mut parent, f[0]);
-                let r = root(&mut parent, v);
-                if r != r0 {
-                    let (a, b) = (r0.min(r), r0.max(r));
-                    parent[b as usize] = a;
-                }
-            }
         }
-        let mut comp_of_root = vec![u32::MAX; n_vertices];
-        t.face_component = Vec::with_capacity(faces.len());
-        for f in faces {
-            let r = root(&mut parent, f[0]) as usize;
-            if comp_of_root[r] == u32::MAX {
-                comp_of_root[r] = t.components as u32;
-                t.components += 1;
-            }
-            t.face_component.push(comp_of_root[r]);
-        }
+        (t.components, t.face_component) = face_components(n_vertices, faces);
         t.used_vertices = usedv.iter().filter(|&&u| u).count();
         t.isolated_vertices = n_vertices - t.used_vertices;
         t.euler_characteristic = t.used_vertices as i64 - t.edges as i64 + faces.len() as i64;
