@@ -597,25 +597,26 @@ pub fn integrate_patch_with(
 
     // 3. allocate blocks (serial, in key order), one task per block
     let before = grid.len();
-    let mut tasks: Vec<(u32, u64, usize, usize)> = Vec::new();
+    // (block key, its run of pairs)
+    let mut tasks: Vec<(u64, usize, usize)> = Vec::new();
     let mut i = 0;
     while i < pairs.len() {
         let mut j = i + 1;
         while j < pairs.len() && pairs[j].0 == pairs[i].0 {
             j += 1;
         }
-        tasks.push((0, pairs[i].0, i, j));
+        tasks.push((pairs[i].0, i, j));
         i = j;
     }
     // A block is kept only if some voxel of it receives a candidate; allocate
     // lazily: first compute candidates per task, then insert and merge.
-    type TaskOut = (usize, Vec<(u16, Cand)>, usize, usize);
+    // per task: (the block's candidates, visits, solves)
+    type TaskOut = (Vec<(u16, Cand)>, usize, usize);
     let cands: Vec<TaskOut> = tasks
         .par_iter()
-        .enumerate()
         .map_init(
             || (vec![None; BLOCK_VOXELS], Vec::new()),
-            |(best, deferred): &mut (Vec<Option<Cand>>, Vec<(u32, u16)>), (ti, &(_, key, s, e))| {
+            |(best, deferred): &mut (Vec<Option<Cand>>, Vec<(u32, u16)>), &(key, s, e)| {
                 let b = super::sparse_grid::key_block(key);
                 let base = [b[0] * BLOCK, b[1] * BLOCK, b[2] * BLOCK];
                 let (mut visits, mut solves) = (0usize, 0usize);
@@ -750,27 +751,22 @@ pub fn integrate_patch_with(
                     .collect();
                 best.fill(None);
                 deferred.clear();
-                (ti, list, visits, solves)
+                (list, visits, solves)
             },
         )
         .collect();
-    report.visits = cands.iter().map(|c| c.2).sum();
-    report.solves = cands.iter().map(|c| c.3).sum();
-    let cands: Vec<(usize, Vec<(u16, Cand)>)> = cands
-        .into_iter()
-        .filter(|c| !c.1.is_empty())
-        .map(|c| (c.0, c.1))
+    report.visits = cands.iter().map(|c| c.1).sum();
+    report.solves = cands.iter().map(|c| c.2).sum();
+    report.candidates = cands.iter().map(|c| c.0.len()).sum();
+    // blocks that received a candidate, inserted in key order
+    let block_of: Vec<(usize, u32)> = (0..tasks.len())
+        .filter(|&ti| !cands[ti].0.is_empty())
+        .map(|ti| (ti, grid.get_or_insert(tasks[ti].0)))
         .collect();
-    report.candidates = cands.iter().map(|(_, l)| l.len()).sum();
-    let mut task_of_block: Vec<u32> = Vec::new();
-    let mut block_of: Vec<u32> = Vec::with_capacity(cands.len());
-    for (ti, _) in &cands {
-        block_of.push(grid.get_or_insert(tasks[*ti].1));
-    }
     report.new_blocks = grid.len() - before;
-    task_of_block.resize(grid.len(), u32::MAX);
-    for (ci, &b) in block_of.iter().enumerate() {
-        task_of_block[b as usize] = ci as u32;
+    let mut task_of_block = vec![u32::MAX; grid.len()];
+    for &(ti, b) in &block_of {
+        task_of_block[b as usize] = ti as u32;
     }
 
     // 4. fuse candidates into the voxels, parallel over blocks
@@ -783,7 +779,7 @@ pub fn integrate_patch_with(
             if ci == u32::MAX {
                 return;
             }
-            for &(li, c) in &cands[ci as usize].1 {
+            for &(li, c) in &cands[ci as usize].0 {
                 fuse_voxel(&mut block[li as usize], c, dmax, cos_max);
             }
         });
