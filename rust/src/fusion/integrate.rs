@@ -36,7 +36,7 @@ use super::sparse_grid::{
 use crate::error::{Error, Result};
 use crate::geometry::normal_volume::NvTriangle;
 use crate::math::{dv, DVec3};
-use crate::mesh::{surface_distances, vertex_normals};
+use crate::mesh::{surface_distances, vertex_normals, EdgeGraph};
 
 /// Fusion parameters (SPEC §3).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -88,93 +88,6 @@ pub fn boundary_taper(vertices: &[[f32; 3]], faces: &[[u32; 3]], length: f64) ->
     taper_from(&g, vertices, length)
 }
 
-/// The undirected edge graph of a patch (CSR) and its boundary vertices.
-pub struct EdgeGraph {
-    deg: Vec<u32>,
-    adj: Vec<u32>,
-    boundary: Vec<bool>,
-    median_edge: f64,
-}
-
-impl EdgeGraph {
-    /// Build from faces over `nv` vertices.
-    pub fn new(nv: usize, faces: &[[u32; 3]]) -> Self {
-        Self::build(nv, faces, None)
-    }
-
-    fn build(nv: usize, faces: &[[u32; 3]], vertices: Option<&[[f32; 3]]>) -> Self {
-        let mut keys: Vec<u64> = faces
-            .par_iter()
-            .flat_map_iter(|f| {
-                (0..3).map(move |k| {
-                    let (a, b) = (f[k], f[(k + 1) % 3]);
-                    ((a.min(b) as u64) << 32) | a.max(b) as u64
-                })
-            })
-            .collect();
-        keys.par_sort_unstable();
-        // unique edges with their face counts
-        let mut edges: Vec<(u32, u32)> = Vec::with_capacity(keys.len() / 2 + 1);
-        let mut dist = vec![f64::INFINITY; nv];
-        let mut i = 0;
-        while i < keys.len() {
-            let mut j = i + 1;
-            while j < keys.len() && keys[j] == keys[i] {
-                j += 1;
-            }
-            let (a, b) = ((keys[i] >> 32) as u32, keys[i] as u32);
-            if a != b {
-                edges.push((a, b));
-                if j - i != 2 {
-                    dist[a as usize] = 0.0;
-                    dist[b as usize] = 0.0;
-                }
-            }
-            i = j;
-        }
-        let boundary: Vec<bool> = dist.iter().map(|&d| d == 0.0).collect();
-        let median_edge = match vertices {
-            Some(vs) if !edges.is_empty() => {
-                let mut l: Vec<f64> = edges
-                    .iter()
-                    .step_by((edges.len() / 4096).max(1))
-                    .map(|&(a, b)| (dv(vs[a as usize]) - dv(vs[b as usize])).length())
-                    .collect();
-                l.sort_by(f64::total_cmp);
-                l[l.len() / 2]
-            }
-            _ => 0.0,
-        };
-        // CSR adjacency
-        let mut deg = vec![0u32; nv + 1];
-        for &(a, b) in &edges {
-            deg[a as usize + 1] += 1;
-            deg[b as usize + 1] += 1;
-        }
-        for v in 0..nv {
-            deg[v + 1] += deg[v];
-        }
-        let mut fill = deg.clone();
-        let mut adj = vec![0u32; edges.len() * 2];
-        for &(a, b) in &edges {
-            adj[fill[a as usize] as usize] = b;
-            fill[a as usize] += 1;
-            adj[fill[b as usize] as usize] = a;
-            fill[b as usize] += 1;
-        }
-        EdgeGraph {
-            deg,
-            adj,
-            boundary,
-            median_edge,
-        }
-    }
-
-    fn neighbours(&self, v: usize) -> &[u32] {
-        &self.adj[self.deg[v] as usize..self.deg[v + 1] as usize]
-    }
-}
-
 /// Smooth unit normals `#V × 3` by `iterations` Jacobi steps of 1-ring averaging
 /// (deterministic: each vertex sums its neighbours in CSR order).
 fn smooth_normals(g: &EdgeGraph, normals: &[[f32; 3]], iterations: usize) -> Vec<[f32; 3]> {
@@ -206,7 +119,7 @@ fn taper_from(g: &EdgeGraph, vertices: &[[f32; 3]], length: f64) -> Vec<f32> {
         return vec![1.0; nv];
     }
     let mut dist = vec![f64::INFINITY; nv];
-    let boundary = (0..nv as u32).filter(|&v| g.boundary[v as usize]);
+    let boundary = (0..nv as u32).filter(|&v| g.is_boundary(v as usize));
     surface_distances(
         vertices,
         |v| g.neighbours(v),
@@ -362,15 +275,15 @@ fn normals_and_weights(params: &FusionParams, patch: &Patch<'_>) -> (Vec<[f32; 3
     let (vs, fs) = (patch.vertices, patch.faces);
     let h = params.voxel_size;
     let (normals, _) = vertex_normals(vs, fs);
-    let graph = EdgeGraph::build(vs.len(), fs, Some(vs));
+    let graph = EdgeGraph::with_median_edge(vs, fs);
     // Beyond the paper: normals at the voxel scale. Eq. 1 normals of a patch sampled
     // much finer than the voxels are as noisy as its samples, and their normal
     // volumes fold; Jacobi-smoothing them over a few voxel lengths ((4h/edge)² steps)
     // keeps the mapping valid, and makes the three normals of a triangle agree so its
     // prism (see Prep) stays tight. The zero level (d = 0 on the triangles) does not
     // depend on the normals.
-    let iterations = if graph.median_edge > 0.0 {
-        ((4.0 * h / graph.median_edge).powi(2).round() as usize).min(64)
+    let iterations = if graph.median_edge() > 0.0 {
+        ((4.0 * h / graph.median_edge()).powi(2).round() as usize).min(64)
     } else {
         0
     };

@@ -67,7 +67,8 @@ use crate::mesh::TriMesh;
 use crate::skeleton::{rest_world, skeleton_size, Frame, JointPlanes, Skeleton};
 use crate::spatial::AabbTree;
 
-use super::seam_blend::{seam_weights, Neighbours};
+use super::seam_blend::seam_weights;
+use crate::mesh::EdgeGraph;
 
 /// A user constraint plane: vertices on its positive side (`normal·(P − point) > 0`)
 /// may not attach to the `forbidden` segments (the paper's manual shoulder planes).
@@ -555,7 +556,7 @@ impl SkeletonBinding {
         drop(first);
         let (mut choices, alts): (Vec<Choice>, Vec<Vec<Cand>>) =
             choose_all(&scale, true).into_iter().unzip();
-        let nb = Neighbours::new(verts.len(), control.faces());
+        let nb = EdgeGraph::new(verts.len(), control.faces());
         let compat = compatibility(&segments, 1e-6 * size);
         let ns = segments.len();
         report.regularised = regularise(&nb, &compat, &alts, &mut choices);
@@ -756,14 +757,14 @@ fn compatibility(segments: &[Segment], tol: f64) -> Vec<bool> {
 /// `cost + CONFLICT_COST · (neighbours on segments sharing no joint with it)`; the total
 /// energy decreases strictly, so the sweeps end. Returns the number of vertices moved.
 fn regularise(
-    nb: &Neighbours,
+    nb: &EdgeGraph,
     compat: &[bool],
     alts: &[Vec<Cand>],
     choices: &mut [Choice],
 ) -> usize {
     let n = choices.len();
     let ns = (compat.len() as f64).sqrt().round() as usize;
-    let nbr = |v: usize| nb.of(v).iter().map(|&w| w as usize);
+    let nbr = |v: usize| nb.neighbours(v).iter().map(|&w| w as usize);
     let initial: Vec<usize> = choices.iter().map(|c| c.seg).collect();
     for _ in 0..MAX_SWEEPS {
         let mut changed = 0;

@@ -22,47 +22,7 @@
 //! nothing changes (the cylinder of §7 has no seam). Every term is exact at rest and
 //! the weights sum to 1, so the rest pose stays exact.
 
-use crate::mesh::surface_distances;
-
-/// Vertex neighbours as CSR (`start`: #V+1, `nbr`: neighbour indices).
-pub(crate) struct Neighbours {
-    start: Vec<usize>,
-    nbr: Vec<u32>,
-}
-
-impl Neighbours {
-    /// Unique neighbours of every vertex of `faces` (#F×3) over `n` vertices.
-    pub(crate) fn new(n: usize, faces: &[[u32; 3]]) -> Neighbours {
-        let mut pairs: Vec<(u32, u32)> = Vec::with_capacity(faces.len() * 6);
-        for f in faces {
-            for e in 0..3 {
-                let (a, b) = (f[e], f[(e + 1) % 3]);
-                if a != b {
-                    pairs.push((a, b));
-                    pairs.push((b, a));
-                }
-            }
-        }
-        pairs.sort_unstable();
-        pairs.dedup();
-        let mut start = vec![0usize; n + 1];
-        for &(a, _) in &pairs {
-            start[a as usize + 1] += 1;
-        }
-        for v in 0..n {
-            start[v + 1] += start[v];
-        }
-        Neighbours {
-            start,
-            nbr: pairs.into_iter().map(|p| p.1).collect(),
-        }
-    }
-
-    /// The neighbours of `v`.
-    pub(crate) fn of(&self, v: usize) -> &[u32] {
-        &self.nbr[self.start[v]..self.start[v + 1]]
-    }
-}
+use crate::mesh::{surface_distances, EdgeGraph};
 
 /// What [`seam_weights`] found.
 pub(crate) struct SeamBlend {
@@ -78,7 +38,7 @@ pub(crate) struct SeamBlend {
 /// `a == b`); `radius` (#V): the blend radius `R(v)`. Deterministic (sequential).
 pub(crate) fn seam_weights(
     verts: &[[f32; 3]],
-    nb: &Neighbours,
+    nb: &EdgeGraph,
     labels: &[usize],
     compatible: impl Fn(usize, usize) -> bool,
     radius: &[f64],
@@ -88,7 +48,7 @@ pub(crate) fn seam_weights(
     let mut seam_edges = 0;
     for v in 0..n {
         let mut on_seam = false;
-        for &w in nb.of(v) {
+        for &w in nb.neighbours(v) {
             if !compatible(labels[v], labels[w as usize]) {
                 on_seam = true;
                 seam_edges += (v < w as usize) as usize;
@@ -109,7 +69,7 @@ pub(crate) fn seam_weights(
     let mut gc = vec![f64::INFINITY; n];
     let zone = surface_distances(
         verts,
-        |v| nb.of(v),
+        |v| nb.neighbours(v),
         seam_vertices.iter().copied(),
         limit,
         |_| true,
@@ -128,7 +88,7 @@ pub(crate) fn seam_weights(
         let sources: Vec<u32> = by_label[i..j].iter().map(|e| e.1).collect();
         let reached = surface_distances(
             verts,
-            |v| nb.of(v),
+            |v| nb.neighbours(v),
             sources.iter().copied(),
             limit,
             in_zone,
@@ -185,7 +145,7 @@ mod tests {
     #[test]
     fn weights_fall_off_from_a_seam_and_only_across_incompatible_labels() {
         let (v, f) = strip(21);
-        let nb = Neighbours::new(v.len(), &f);
+        let nb = EdgeGraph::new(v.len(), &f);
         // labels 0 | 1 meet at x = 10 | 11; 0 and 1 are incompatible
         let labels: Vec<usize> = v.iter().map(|p| (p[0] > 10.5) as usize).collect();
         let radius = vec![4.0; v.len()];

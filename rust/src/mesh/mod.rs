@@ -1,11 +1,13 @@
 //! Triangle meshes: [`TriMesh`] (struct of arrays, validated once at construction),
 //! vertex and face normals (SPEC §1, eq. 1), and topology queries.
 
+mod edge_graph;
 mod normals;
 mod surface_distance;
 mod topology;
 mod trimesh;
 
+pub use edge_graph::EdgeGraph;
 pub use normals::{face_normals, vertex_normals, vertex_normals_into, NormalReport};
 pub use surface_distance::surface_distances;
 pub use topology::{face_components, Topology, VertexFaces};
