@@ -161,53 +161,66 @@ struct Prep {
     hi: [i64; 3],
 }
 
-/// A prism as at most 7 linear constraints over voxel indices `x` (centres `x·h`),
-/// iterated in columns along axis `k = ijk[2]`: row `[r0, ri, rj, rs]` has the value
-/// `v = r0 + ri·x_i + rj·x_j + rs·slack`, and bounds `x_k ≤ v` (the first `nu` rows),
-/// `x_k ≥ v` (the next `nl`), or requires `v ≥ 0` (the last `nf`, constraints
-/// without an `x_k` term). `slack` widens the edge constraints (`rs ≠ 0`).
+/// A prism as linear constraints over voxel indices `x` (centres `x·h`), iterated in
+/// columns along axis `k = ijk[2]`: row `[r0, ri, rj, rs]` has the value
+/// `v = r0 + ri·x_i + rj·x_j + rs·slack` and bounds `x_k ≤ v` (`up`), `x_k ≥ v`
+/// (`low`), or requires `v ≥ 0` (`free`, constraints without an `x_k` term). `slack`
+/// widens the edge constraints (`rs ≠ 0`). Unused `up`/`low` rows are neutral
+/// (`±BIG`), so the column loop runs a fixed count. A constraint that finds its kind
+/// full is left out: that only widens the prism, which stays conservative.
 struct Rows {
     ijk: [usize; 3],
-    row: [[f64; 4]; 7],
-    nu: u8,
-    nl: u8,
+    up: [[f64; 4]; ROWS],
+    low: [[f64; 4]; ROWS],
+    free: [[f64; 4]; ROWS],
     nf: u8,
 }
+
+/// Rows per kind. The u-slab and the height bound give one upper and one lower row
+/// each; the three edge normals positively span the plane across `u`, so at most two
+/// of them bound `x_k` from one side.
+const ROWS: usize = 4;
+/// The value of a neutral row.
+const BIG: f64 = 1e300;
 
 impl Rows {
     /// The constraints `g·(q − V_a) ≤ c0 + ms·slack` for `(g, c0, ms)` in `cons`.
     fn new(k: usize, va: DVec3, h: f64, cons: &[(DVec3, f64, f64)]) -> Self {
         let (i, j) = ((k + 1) % 3, (k + 2) % 3);
-        let mut by_kind = [[[0.0; 4]; 7]; 3];
-        let mut n = [0usize; 3];
-        for &(g, c0, ms) in cons.iter().take(7) {
+        let mut rows = Rows {
+            ijk: [i, j, k],
+            up: [[BIG, 0.0, 0.0, 0.0]; ROWS],
+            low: [[-BIG, 0.0, 0.0, 0.0]; ROWS],
+            free: [[0.0; 4]; ROWS],
+            nf: 0,
+        };
+        let (mut nu, mut nl) = (0, 0);
+        for &(g, c0, ms) in cons {
             let c = c0 + g.dot(va);
             let gk = g[k] * h;
-            let (kind, row) = if gk == 0.0 {
-                (2, [c, -g[i] * h, -g[j] * h, ms])
-            } else {
-                let inv = 1.0 / gk;
-                let row = [c * inv, -g[i] * h * inv, -g[j] * h * inv, ms * inv];
-                (if gk > 0.0 { 0 } else { 1 }, row)
-            };
-            by_kind[kind][n[kind]] = row;
-            n[kind] += 1;
+            if gk == 0.0 {
+                if (rows.nf as usize) < ROWS {
+                    rows.free[rows.nf as usize] = [c, -g[i] * h, -g[j] * h, ms];
+                    rows.nf += 1;
+                }
+                continue;
+            }
+            let inv = 1.0 / gk;
+            let row = [c * inv, -g[i] * h * inv, -g[j] * h * inv, ms * inv];
+            if gk > 0.0 && nu < ROWS {
+                rows.up[nu] = row;
+                nu += 1;
+            } else if gk < 0.0 && nl < ROWS {
+                rows.low[nl] = row;
+                nl += 1;
+            }
         }
-        let mut row = [[0.0; 4]; 7];
-        let mut at = 0;
-        for kind in 0..3 {
-            row[at..at + n[kind]].copy_from_slice(&by_kind[kind][..n[kind]]);
-            at += n[kind];
-        }
-        Rows {
-            ijk: [i, j, k],
-            row,
-            nu: n[0] as u8,
-            nl: n[1] as u8,
-            nf: n[2] as u8,
-        }
+        rows
     }
 }
+
+/// Per task: the block's candidates (local voxel index, candidate), visits, solves.
+type TaskOut = (Vec<(u16, Cand)>, usize, usize);
 
 #[derive(Clone, Copy)]
 struct Cand {
@@ -348,130 +361,11 @@ pub fn integrate_patch_with(
     // 1. prepare triangles (None = skipped)
     let preps = &mut scratch.preps;
     preps.clear();
-    preps.par_extend(fs.par_iter().with_min_len(1024).map(|f| {
-        let p = [
-            dv(vs[f[0] as usize]),
-            dv(vs[f[1] as usize]),
-            dv(vs[f[2] as usize]),
-        ];
-        let n = [
-            dv(normals[f[0] as usize]),
-            dv(normals[f[1] as usize]),
-            dv(normals[f[2] as usize]),
-        ];
-        let w = [vw[f[0] as usize], vw[f[1] as usize], vw[f[2] as usize]];
-        if n.iter().any(|n| n.length_squared() < 0.25) || w.iter().all(|&w| w <= 0.0) {
-            return None;
-        }
-        let nv = NvTriangle::new(p[0], p[1], p[2], n[0], n[1], n[2]);
-        let l = nv.n0.length();
-        if !(l > 0.0 && l.is_finite()) {
-            return None;
-        }
-        let mut lo = DVec3::splat(f64::INFINITY);
-        let mut hi = DVec3::splat(f64::NEG_INFINITY);
-        for k in 0..3 {
-            for s in [-dmax, dmax] {
-                let q = p[k] + n[k] * s;
-                lo = lo.min(q);
-                hi = hi.max(q);
-            }
-        }
-        let unit_n = nv.n0 / l;
-        let mean = n[0] + n[1] + n[2];
-        let u = if mean.length_squared() > 1e-12 {
-            mean.normalize()
-        } else {
-            unit_n
-        };
-        let tilt = n
-            .iter()
-            .map(|n| (n.length_squared() - n.dot(u).powi(2)).max(0.0).sqrt())
-            .fold(0.0, f64::max);
-        let reach = dmax * tilt * (1.0 + 1e-9) + 1e-9 * h;
-        let cos = u.dot(unit_n);
-        let (tn, height) = if cos >= 0.5 {
-            let tan = (1.0 - cos * cos).max(0.0).sqrt() / cos;
-            (
-                nv.n0 / u.dot(nv.n0),
-                dmax * (1.0 + tilt * tan) * (1.0 + 1e-9) + 1e-9 * h,
-            )
-        } else {
-            (DVec3::ZERO, f64::INFINITY)
-        };
-        let ud = [0.0, u.dot(nv.e1), u.dot(nv.e2)];
-        let uslab = [
-            ud.iter().copied().fold(f64::INFINITY, f64::min) - dmax * (1.0 + 1e-9) - 1e-9 * h,
-            ud.iter().copied().fold(f64::NEG_INFINITY, f64::max) + dmax * (1.0 + 1e-9) + 1e-9 * h,
-        ];
-        // outward edge normals of the triangle seen along u
-        let side = u.dot(nv.n0);
-        let mut m = [DVec3::ZERO; 3];
-        let mut mc = [0.0; 3];
-        if side.abs() > 1e-9 * l {
-            let sgn = side.signum();
-            for (e, (from, dir)) in [
-                (DVec3::ZERO, nv.e1),
-                (nv.e1, nv.e2 - nv.e1),
-                (nv.e2, -nv.e2),
-            ]
-            .into_iter()
-            .enumerate()
-            {
-                let mm = dir.cross(u) * sgn;
-                let ml = mm.length();
-                if ml > 1e-12 * dir.length() && ml > 0.0 {
-                    m[e] = mm / ml;
-                    mc[e] = m[e].dot(from);
-                }
-            }
-        }
-        // bounding box of the (clipped) normal volume: the 6-point box ∩ the prism
-        let tlo = p[0].min(p[1]).min(p[2]);
-        let thi = p[0].max(p[1]).max(p[2]);
-        let slab = u.abs() * dmax + DVec3::splat(reach);
-        let lo = (lo.max(tlo - slab) / h).ceil();
-        let hi = (hi.min(thi + slab) / h).floor();
-        let l2 = l * l;
-        let abs_n = u.abs();
-        let axis = if abs_n.x >= abs_n.y && abs_n.x >= abs_n.z {
-            0
-        } else if abs_n.y >= abs_n.z {
-            1
-        } else {
-            2
-        };
-        let mut cons = [(DVec3::ZERO, 0.0, 0.0); 7];
-        cons[0] = (u, uslab[1], 0.0);
-        cons[1] = (-u, -uslab[0], 0.0);
-        let mut nc = 2;
-        if tn != DVec3::ZERO {
-            cons[2] = (tn, height, 0.0);
-            cons[3] = (-tn, height, 0.0);
-            nc = 4;
-        }
-        for e in 0..3 {
-            if m[e] != DVec3::ZERO {
-                cons[nc] = (m[e], mc[e], 1.0);
-                nc += 1;
-            }
-        }
-        Some(Prep {
-            nv,
-            unit_n,
-            g: [nv.e2.cross(nv.n0) / l2, nv.n0.cross(nv.e1) / l2],
-            alt: [
-                l / (nv.e2 - nv.e1).length(),
-                l / nv.e2.length(),
-                l / nv.e1.length(),
-            ],
-            rows: Rows::new(axis, nv.va, h, &cons[..nc]),
-            reach,
-            w,
-            lo: [lo.x as i64, lo.y as i64, lo.z as i64],
-            hi: [hi.x as i64, hi.y as i64, hi.z as i64],
-        })
-    }));
+    preps.par_extend(
+        fs.par_iter()
+            .with_min_len(1024)
+            .map(|f| prepare(f, vs, &normals, &vw, h, dmax)),
+    );
     let preps: &[Option<Prep>] = preps;
     report.skipped_triangles = preps.iter().filter(|p| p.is_none()).count();
     let (mut glo, mut ghi) = ([i64::MAX; 3], [i64::MIN; 3]);
@@ -486,185 +380,17 @@ pub fn integrate_patch_with(
     }
     check_range(glo, ghi, h)?;
 
-    // 2. bin triangles to blocks: (block key, triangle), sorted
-    let mut pairs: Vec<(u64, u32)> = preps
-        .par_iter()
-        .enumerate()
-        .with_min_len(1024)
-        .flat_map_iter(|(t, p)| {
-            // the blocks the box touches (none when the box is empty or skipped)
-            let (bl, bh) = match p {
-                Some(p) if p.lo.iter().zip(&p.hi).all(|(l, h)| l <= h) => {
-                    (p.lo.map(|x| x >> 3), p.hi.map(|x| x >> 3))
-                }
-                _ => ([0; 3], [-1; 3]),
-            };
-            (bl[2]..=bh[2]).flat_map(move |bz| {
-                (bl[1]..=bh[1]).flat_map(move |by| {
-                    (bl[0]..=bh[0]).map(move |bx| (block_key([bx, by, bz]), t as u32))
-                })
-            })
-        })
-        .collect();
-    pairs.par_sort_unstable();
-
-    // 3. allocate blocks (serial, in key order), one task per block
+    // 2. bin triangles to blocks; 3. one task per block, in key order
+    let (tasks, tri_of) = bin_to_blocks(preps, glo, ghi);
     let before = grid.len();
-    // (block key, its run of pairs)
-    let mut tasks: Vec<(u64, usize, usize)> = Vec::new();
-    let mut i = 0;
-    while i < pairs.len() {
-        let mut j = i + 1;
-        while j < pairs.len() && pairs[j].0 == pairs[i].0 {
-            j += 1;
-        }
-        tasks.push((pairs[i].0, i, j));
-        i = j;
-    }
     // A block is kept only if some voxel of it receives a candidate; allocate
     // lazily: first compute candidates per task, then insert and merge.
-    // per task: (the block's candidates, visits, solves)
-    type TaskOut = (Vec<(u16, Cand)>, usize, usize);
     let cands: Vec<TaskOut> = tasks
         .par_iter()
         .map_init(
             || (vec![None; BLOCK_VOXELS], Vec::new()),
             |(best, deferred): &mut (Vec<Option<Cand>>, Vec<(u32, u16)>), &(key, s, e)| {
-                let b = super::sparse_grid::key_block(key);
-                let base = [b[0] * BLOCK, b[1] * BLOCK, b[2] * BLOCK];
-                let (mut visits, mut solves) = (0usize, 0usize);
-                // Two phases: first every triangle maps the voxels that lie inside its
-                // prism seen along its axis (that root is usually the nearest and makes the
-                // bound tight); the voxels in the margins are deferred, in order, and
-                // mapped after.
-                let solve = |t: usize, li: usize, best: &mut [Option<Cand>], solves: &mut usize| {
-                    let p = preps[t].as_ref().expect("binned triangles exist");
-                    let x = [li % 8, (li / 8) % 8, li / 64];
-                    let c = [0, 1, 2].map(|a| base[a] + x[a] as i64);
-                    let q = DVec3::new(c[0] as f64, c[1] as f64, c[2] as f64) * h;
-                    let r = q - p.nv.va;
-                    let bound = match best[li] {
-                        None => dmax,
-                        Some(c) => {
-                            // exact: dist(q, T) ≤ |q − S| ≤ |d|, and dist(q, T) is at least
-                            // the plane distance and the in-plane distance to the nearest
-                            // violated edge line
-                            let bound = c.d.abs();
-                            let pd = p.unit_n.dot(r);
-                            let (bb, gg) = (r.dot(p.g[0]), r.dot(p.g[1]));
-                            let aa = 1.0 - bb - gg;
-                            let out = (-aa * p.alt[0])
-                                .max(-bb * p.alt[1])
-                                .max(-gg * p.alt[2])
-                                .max(0.0);
-                            if pd * pd + out * out > bound * bound {
-                                return;
-                            }
-                            bound
-                        }
-                    };
-                    *solves += 1;
-                    let Some(c) = p.nv.map(q, bound, 1e-7) else {
-                        return;
-                    };
-                    if best[li].is_some_and(|b| c.d.abs() >= b.d.abs()) {
-                        return;
-                    }
-                    let g = c.gamma();
-                    let w = c.alpha * p.w[0] + c.beta * p.w[1] + g * p.w[2];
-                    let n = p.nv.na + p.nv.f1 * c.beta + p.nv.f2 * g;
-                    let nl = n.length();
-                    if nl.is_nan() || nl <= 0.0 {
-                        return;
-                    }
-                    best[li] = Some(Cand {
-                        d: c.d,
-                        w: w.max(0.0),
-                        n: n / nl,
-                    });
-                };
-                for &(_, t) in &pairs[s..e] {
-                    let p = preps[t as usize].as_ref().expect("binned triangles exist");
-                    let lo = [0, 1, 2].map(|a| p.lo[a].max(base[a]));
-                    let hi = [0, 1, 2].map(|a| p.hi[a].min(base[a] + BLOCK - 1));
-                    let rows = &p.rows;
-                    let [i, j, k] = rows.ijk;
-                    let (nu, nl, nf) = (rows.nu as usize, rows.nl as usize, rows.nf as usize);
-                    let (s0, s1) = (1e-9 * h, p.reach);
-                    let (kl0, kh0) = (lo[k] as f64, hi[k] as f64);
-                    for xi in lo[i]..=hi[i] {
-                        let xif = xi as f64;
-                        // each row at this x_i, for the inside (slack s0) and the margins (s1)
-                        let pre: [[f64; 2]; 7] = std::array::from_fn(|c| {
-                            let r = &rows.row[c];
-                            let v = r[0] + r[1] * xif;
-                            [v + r[3] * s0, v + r[3] * s1]
-                        });
-                        let mut seen = false;
-                        for xj in lo[j]..=hi[j] {
-                            let xjf = xj as f64;
-                            // the prism along this column as x_k ranges: [a0, b0] inside,
-                            // [a1, b1] with the margins
-                            let (mut a0, mut b0, mut a1, mut b1) = (kl0, kh0, kl0, kh0);
-                            for c in 0..nu {
-                                let d = rows.row[c][2] * xjf;
-                                b0 = b0.min(pre[c][0] + d);
-                                b1 = b1.min(pre[c][1] + d);
-                            }
-                            for c in nu..nu + nl {
-                                let d = rows.row[c][2] * xjf;
-                                a0 = a0.max(pre[c][0] + d);
-                                a1 = a1.max(pre[c][1] + d);
-                            }
-                            for c in nu + nl..nu + nl + nf {
-                                let d = rows.row[c][2] * xjf;
-                                if pre[c][0] + d < 0.0 {
-                                    b0 = f64::NEG_INFINITY;
-                                }
-                                if pre[c][1] + d < 0.0 {
-                                    b1 = f64::NEG_INFINITY;
-                                }
-                            }
-                            if !matches!(
-                                a1.partial_cmp(&b1),
-                                Some(Ordering::Less | Ordering::Equal)
-                            ) {
-                                // the column ranges of a convex prism: past its far side
-                                if seen && nf == 0 && b1 < a1 - 1.0 {
-                                    break;
-                                }
-                                continue;
-                            }
-                            seen = true;
-                            let (kl, kh) = (a1.ceil() as i64, b1.floor() as i64);
-                            visits += (kh - kl + 1).max(0) as usize;
-                            let mut x = [0i64; 3];
-                            x[i] = xi - base[i];
-                            x[j] = xj - base[j];
-                            for xk in kl..=kh {
-                                x[k] = xk - base[k];
-                                let li = local_index(x[0], x[1], x[2]);
-                                let xkf = xk as f64;
-                                if xkf >= a0 && xkf <= b0 {
-                                    solve(t as usize, li, best, &mut solves);
-                                } else {
-                                    deferred.push((t, li as u16));
-                                }
-                            }
-                        }
-                    }
-                }
-                for &(t, li) in deferred.iter() {
-                    solve(t as usize, li as usize, best, &mut solves);
-                }
-                let list: Vec<(u16, Cand)> = best
-                    .iter()
-                    .enumerate()
-                    .filter_map(|(li, c)| c.filter(|c| c.w > 0.0).map(|c| (li as u16, c)))
-                    .collect();
-                best.fill(None);
-                deferred.clear();
-                (list, visits, solves)
+                block_candidates(key, &tri_of[s..e], preps, h, dmax, best, deferred)
             },
         )
         .collect();
@@ -697,6 +423,413 @@ pub fn integrate_patch_with(
             }
         });
     Ok(report)
+}
+
+/// Prepare face `f` for the voxel loop (`None`: skipped — a short normal, no weight,
+/// or degenerate). `normals`, `vw`: the patch's smoothed vertex normals and weights.
+fn prepare(
+    f: &[u32; 3],
+    vs: &[[f32; 3]],
+    normals: &[[f32; 3]],
+    vw: &[f64],
+    h: f64,
+    dmax: f64,
+) -> Option<Prep> {
+    let p = [
+        dv(vs[f[0] as usize]),
+        dv(vs[f[1] as usize]),
+        dv(vs[f[2] as usize]),
+    ];
+    let n = [
+        dv(normals[f[0] as usize]),
+        dv(normals[f[1] as usize]),
+        dv(normals[f[2] as usize]),
+    ];
+    let w = [vw[f[0] as usize], vw[f[1] as usize], vw[f[2] as usize]];
+    if n.iter().any(|n| n.length_squared() < 0.25) || w.iter().all(|&w| w <= 0.0) {
+        return None;
+    }
+    let nv = NvTriangle::new(p[0], p[1], p[2], n[0], n[1], n[2]);
+    let l = nv.n0.length();
+    if !(l > 0.0 && l.is_finite()) {
+        return None;
+    }
+    let mut lo = DVec3::splat(f64::INFINITY);
+    let mut hi = DVec3::splat(f64::NEG_INFINITY);
+    for k in 0..3 {
+        for s in [-dmax, dmax] {
+            let q = p[k] + n[k] * s;
+            lo = lo.min(q);
+            hi = hi.max(q);
+        }
+    }
+    let unit_n = nv.n0 / l;
+    let mean = n[0] + n[1] + n[2];
+    let u = if mean.length_squared() > 1e-12 {
+        mean.normalize()
+    } else {
+        unit_n
+    };
+    let tilt = n
+        .iter()
+        .map(|n| (n.length_squared() - n.dot(u).powi(2)).max(0.0).sqrt())
+        .fold(0.0, f64::max);
+    let reach = dmax * tilt * (1.0 + 1e-9) + 1e-9 * h;
+    let cos = u.dot(unit_n);
+    let (tn, height) = if cos >= 0.5 {
+        let tan = (1.0 - cos * cos).max(0.0).sqrt() / cos;
+        (
+            nv.n0 / u.dot(nv.n0),
+            dmax * (1.0 + tilt * tan) * (1.0 + 1e-9) + 1e-9 * h,
+        )
+    } else {
+        (DVec3::ZERO, f64::INFINITY)
+    };
+    let ud = [0.0, u.dot(nv.e1), u.dot(nv.e2)];
+    let uslab = [
+        ud.iter().copied().fold(f64::INFINITY, f64::min) - dmax * (1.0 + 1e-9) - 1e-9 * h,
+        ud.iter().copied().fold(f64::NEG_INFINITY, f64::max) + dmax * (1.0 + 1e-9) + 1e-9 * h,
+    ];
+    // outward edge normals of the triangle seen along u
+    let side = u.dot(nv.n0);
+    let mut m = [DVec3::ZERO; 3];
+    let mut mc = [0.0; 3];
+    if side.abs() > 1e-9 * l {
+        let sgn = side.signum();
+        for (e, (from, dir)) in [
+            (DVec3::ZERO, nv.e1),
+            (nv.e1, nv.e2 - nv.e1),
+            (nv.e2, -nv.e2),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            let mm = dir.cross(u) * sgn;
+            let ml = mm.length();
+            if ml > 1e-12 * dir.length() && ml > 0.0 {
+                m[e] = mm / ml;
+                mc[e] = m[e].dot(from);
+            }
+        }
+    }
+    // bounding box of the (clipped) normal volume: the 6-point box ∩ the prism
+    let tlo = p[0].min(p[1]).min(p[2]);
+    let thi = p[0].max(p[1]).max(p[2]);
+    let slab = u.abs() * dmax + DVec3::splat(reach);
+    let lo = (lo.max(tlo - slab) / h).ceil();
+    let hi = (hi.min(thi + slab) / h).floor();
+    let l2 = l * l;
+    let abs_n = u.abs();
+    let axis = if abs_n.x >= abs_n.y && abs_n.x >= abs_n.z {
+        0
+    } else if abs_n.y >= abs_n.z {
+        1
+    } else {
+        2
+    };
+    let mut cons = [(DVec3::ZERO, 0.0, 0.0); 7];
+    cons[0] = (u, uslab[1], 0.0);
+    cons[1] = (-u, -uslab[0], 0.0);
+    let mut nc = 2;
+    if tn != DVec3::ZERO {
+        cons[2] = (tn, height, 0.0);
+        cons[3] = (-tn, height, 0.0);
+        nc = 4;
+    }
+    for e in 0..3 {
+        if m[e] != DVec3::ZERO {
+            cons[nc] = (m[e], mc[e], 1.0);
+            nc += 1;
+        }
+    }
+    Some(Prep {
+        nv,
+        unit_n,
+        g: [nv.e2.cross(nv.n0) / l2, nv.n0.cross(nv.e1) / l2],
+        alt: [
+            l / (nv.e2 - nv.e1).length(),
+            l / nv.e2.length(),
+            l / nv.e1.length(),
+        ],
+        rows: Rows::new(axis, nv.va, h, &cons[..nc]),
+        reach,
+        w,
+        lo: [lo.x as i64, lo.y as i64, lo.z as i64],
+        hi: [hi.x as i64, hi.y as i64, hi.z as i64],
+    })
+}
+
+/// One block's candidates (SPEC §3 step 1, §2.1): its triangles `tris` (ascending) map
+/// the voxel centres in their prisms; each voxel keeps the candidate of smallest `|d|`.
+/// `best` (all `None`, 512) and `deferred` (empty) are the worker's buffers, left so.
+fn block_candidates(
+    key: u64,
+    tris: &[u32],
+    preps: &[Option<Prep>],
+    h: f64,
+    dmax: f64,
+    best: &mut [Option<Cand>],
+    deferred: &mut Vec<(u32, u16)>,
+) -> TaskOut {
+    let b = super::sparse_grid::key_block(key);
+    let base = [b[0] * BLOCK, b[1] * BLOCK, b[2] * BLOCK];
+    let (mut visits, mut solves) = (0usize, 0usize);
+    // Two phases: first every triangle maps the voxels that lie inside its
+    // prism seen along its axis (that root is usually the nearest and makes the
+    // bound tight); the voxels in the margins are deferred, in order, and
+    // mapped after.
+    let solve = |t: usize, li: usize, best: &mut [Option<Cand>], solves: &mut usize| {
+        let p = preps[t].as_ref().expect("binned triangles exist");
+        let x = [li % 8, (li / 8) % 8, li / 64];
+        let c = [0, 1, 2].map(|a| base[a] + x[a] as i64);
+        let q = DVec3::new(c[0] as f64, c[1] as f64, c[2] as f64) * h;
+        let r = q - p.nv.va;
+        let bound = match best[li] {
+            None => dmax,
+            Some(c) => {
+                // exact: dist(q, T) ≤ |q − S| ≤ |d|, and dist(q, T) is at least
+                // the plane distance and the in-plane distance to the nearest
+                // violated edge line
+                let bound = c.d.abs();
+                let pd = p.unit_n.dot(r);
+                let (bb, gg) = (r.dot(p.g[0]), r.dot(p.g[1]));
+                let aa = 1.0 - bb - gg;
+                let out = (-aa * p.alt[0])
+                    .max(-bb * p.alt[1])
+                    .max(-gg * p.alt[2])
+                    .max(0.0);
+                if pd * pd + out * out > bound * bound {
+                    return;
+                }
+                bound
+            }
+        };
+        *solves += 1;
+        let Some(c) = p.nv.map(q, bound, 1e-7) else {
+            return;
+        };
+        if best[li].is_some_and(|b| c.d.abs() >= b.d.abs()) {
+            return;
+        }
+        let g = c.gamma();
+        let w = c.alpha * p.w[0] + c.beta * p.w[1] + g * p.w[2];
+        let n = p.nv.na + p.nv.f1 * c.beta + p.nv.f2 * g;
+        let nl = n.length();
+        if nl.is_nan() || nl <= 0.0 {
+            return;
+        }
+        best[li] = Some(Cand {
+            d: c.d,
+            w: w.max(0.0),
+            n: n / nl,
+        });
+    };
+    for &t in tris {
+        let p = preps[t as usize].as_ref().expect("binned triangles exist");
+        let lo = [0, 1, 2].map(|a| p.lo[a].max(base[a]));
+        let hi = [0, 1, 2].map(|a| p.hi[a].min(base[a] + BLOCK - 1));
+        let rows = &p.rows;
+        let [i, j, k] = rows.ijk;
+        let nf = rows.nf as usize;
+        let (s0, s1) = (1e-9 * h, p.reach);
+        let (kl0, kh0) = (lo[k] as f64, hi[k] as f64);
+        // each row at x_i (and x_j = 0), for the inside (slack s0) and the margins (s1)
+        let at = |r: &[f64; 4], xif: f64| {
+            let v = r[0] + r[1] * xif;
+            [v + r[3] * s0, v + r[3] * s1]
+        };
+        for xi in lo[i]..=hi[i] {
+            let xif = xi as f64;
+            let up: [[f64; 2]; ROWS] = std::array::from_fn(|c| at(&rows.up[c], xif));
+            let low: [[f64; 2]; ROWS] = std::array::from_fn(|c| at(&rows.low[c], xif));
+            let free: [[f64; 2]; ROWS] = std::array::from_fn(|c| at(&rows.free[c], xif));
+            let mut seen = false;
+            for xj in lo[j]..=hi[j] {
+                let xjf = xj as f64;
+                // the prism along this column as x_k ranges: [a0, b0] inside,
+                // [a1, b1] with the margins (min/max without NaN handling: finite)
+                let (mut a0, mut b0, mut a1, mut b1) = (kl0, kh0, kl0, kh0);
+                for c in 0..ROWS {
+                    let d = rows.up[c][2] * xjf;
+                    let (v0, v1) = (up[c][0] + d, up[c][1] + d);
+                    b0 = if v0 < b0 { v0 } else { b0 };
+                    b1 = if v1 < b1 { v1 } else { b1 };
+                    let d = rows.low[c][2] * xjf;
+                    let (v0, v1) = (low[c][0] + d, low[c][1] + d);
+                    a0 = if v0 > a0 { v0 } else { a0 };
+                    a1 = if v1 > a1 { v1 } else { a1 };
+                }
+                for c in 0..nf {
+                    let d = rows.free[c][2] * xjf;
+                    if free[c][0] + d < 0.0 {
+                        b0 = f64::NEG_INFINITY;
+                    }
+                    if free[c][1] + d < 0.0 {
+                        b1 = f64::NEG_INFINITY;
+                    }
+                }
+                if !matches!(a1.partial_cmp(&b1), Some(Ordering::Less | Ordering::Equal)) {
+                    // the column ranges of a convex prism: past its far side
+                    if seen && nf == 0 && b1 < a1 - 1.0 {
+                        break;
+                    }
+                    continue;
+                }
+                seen = true;
+                let (kl, kh) = (ceil_i64(a1), floor_i64(b1));
+                visits += (kh - kl + 1).max(0) as usize;
+                let mut x = [0i64; 3];
+                x[i] = xi - base[i];
+                x[j] = xj - base[j];
+                for xk in kl..=kh {
+                    x[k] = xk - base[k];
+                    let li = local_index(x[0], x[1], x[2]);
+                    let xkf = xk as f64;
+                    if xkf >= a0 && xkf <= b0 {
+                        solve(t as usize, li, best, &mut solves);
+                    } else {
+                        deferred.push((t, li as u16));
+                    }
+                }
+            }
+        }
+    }
+    for &(t, li) in deferred.iter() {
+        solve(t as usize, li as usize, best, &mut solves);
+    }
+    let list: Vec<(u16, Cand)> = best
+        .iter()
+        .enumerate()
+        .filter_map(|(li, c)| c.filter(|c| c.w > 0.0).map(|c| (li as u16, c)))
+        .collect();
+    best.fill(None);
+    deferred.clear();
+
+    (list, visits, solves)
+}
+
+/// The blocks each prepared triangle's box touches: the tasks `(block key, start,
+/// end)` ascending by key, and the triangles of task `i` in `tri_of[start..end]`,
+/// ascending. `glo`/`ghi`: the voxel range of all boxes. A counting sort over the
+/// patch's block range when that is not much larger than the triangle count (the
+/// usual case), else a sort of `(key, triangle)` pairs; both give the same lists.
+fn bin_to_blocks(
+    preps: &[Option<Prep>],
+    glo: [i64; 3],
+    ghi: [i64; 3],
+) -> (Vec<(u64, usize, usize)>, Vec<u32>) {
+    let (blo, bhi) = (glo.map(|x| x >> 3), ghi.map(|x| x >> 3));
+    let dim = [0, 1, 2].map(|a| (bhi[a] - blo[a] + 1) as u64);
+    let cells = dim[0].saturating_mul(dim[1]).saturating_mul(dim[2]);
+    if cells <= (8 * preps.len() as u64).max(1 << 16) {
+        bin_counting(preps, blo, dim)
+    } else {
+        bin_sorted(preps)
+    }
+}
+
+/// The block range of a prepared triangle's box (`None` when it is empty or skipped).
+fn block_range(p: &Option<Prep>) -> Option<([i64; 3], [i64; 3])> {
+    match p {
+        Some(p) if p.lo.iter().zip(&p.hi).all(|(l, h)| l <= h) => {
+            Some((p.lo.map(|x| x >> 3), p.hi.map(|x| x >> 3)))
+        }
+        _ => None,
+    }
+}
+
+/// [`bin_to_blocks`] by a counting sort over the `dim` blocks from `blo`.
+fn bin_counting(
+    preps: &[Option<Prep>],
+    blo: [i64; 3],
+    dim: [u64; 3],
+) -> (Vec<(u64, usize, usize)>, Vec<u32>) {
+    let range = block_range;
+    {
+        let cells = (dim[0] * dim[1] * dim[2]) as usize;
+        let cell = |b: [i64; 3]| {
+            (((b[0] - blo[0]) as u64 * dim[1] + (b[1] - blo[1]) as u64) * dim[2]
+                + (b[2] - blo[2]) as u64) as usize
+        };
+        let each = |f: &mut dyn FnMut(usize, u32)| {
+            for (t, p) in preps.iter().enumerate() {
+                if let Some((bl, bh)) = range(p) {
+                    for bx in bl[0]..=bh[0] {
+                        for by in bl[1]..=bh[1] {
+                            for bz in bl[2]..=bh[2] {
+                                f(cell([bx, by, bz]), t as u32);
+                            }
+                        }
+                    }
+                }
+            }
+        };
+        let mut start = vec![0usize; cells + 1];
+        each(&mut |c, _| start[c + 1] += 1);
+        for c in 0..cells {
+            start[c + 1] += start[c];
+        }
+        let mut fill = start.clone();
+        let mut tri_of = vec![0u32; start[cells]];
+        each(&mut |c, t| {
+            tri_of[fill[c]] = t;
+            fill[c] += 1;
+        });
+        let (d1, d2) = (dim[1] as usize, dim[2] as usize);
+        let tasks = (0..cells)
+            .filter(|&c| start[c + 1] > start[c])
+            .map(|c| {
+                let b = [
+                    blo[0] + (c / (d1 * d2)) as i64,
+                    blo[1] + ((c / d2) % d1) as i64,
+                    blo[2] + (c % d2) as i64,
+                ];
+                (block_key(b), start[c], start[c + 1])
+            })
+            .collect();
+        (tasks, tri_of)
+    }
+}
+
+/// [`bin_to_blocks`] by sorting `(block key, triangle)` pairs.
+fn bin_sorted(preps: &[Option<Prep>]) -> (Vec<(u64, usize, usize)>, Vec<u32>) {
+    let range = block_range;
+    let mut pairs: Vec<(u64, u32)> = preps
+        .par_iter()
+        .enumerate()
+        .with_min_len(1024)
+        .flat_map_iter(|(t, p)| {
+            let (bl, bh) = range(p).unwrap_or(([0; 3], [-1; 3]));
+            (bl[2]..=bh[2]).flat_map(move |bz| {
+                (bl[1]..=bh[1]).flat_map(move |by| {
+                    (bl[0]..=bh[0]).map(move |bx| (block_key([bx, by, bz]), t as u32))
+                })
+            })
+        })
+        .collect();
+    pairs.par_sort_unstable();
+    let mut tasks = Vec::new();
+    let mut i = 0;
+    while i < pairs.len() {
+        let j = i + pairs[i..].iter().take_while(|e| e.0 == pairs[i].0).count();
+        tasks.push((pairs[i].0, i, j));
+        i = j;
+    }
+    (tasks, pairs.into_iter().map(|e| e.1).collect())
+}
+
+/// `⌈x⌉` for finite `|x| < 2⁶³` (inline: `f64::ceil` is a libm call on baseline x86-64).
+#[inline]
+fn ceil_i64(x: f64) -> i64 {
+    let t = x as i64;
+    t + ((t as f64) < x) as i64
+}
+
+/// `⌊x⌋` for finite `|x| < 2⁶³`.
+#[inline]
+fn floor_i64(x: f64) -> i64 {
+    let t = x as i64;
+    t - ((t as f64) > x) as i64
 }
 
 #[inline]
@@ -841,6 +974,73 @@ mod tests {
                 assert!((da - db).abs() <= 1e-6 * h, "{ka:?}: {da} vs {db}");
             }
         }
+    }
+
+    /// Every stored voxel as (coordinates, d, w), sorted.
+    fn voxels_of(grid: &SparseGrid) -> Vec<([i64; 3], f32, f32)> {
+        let mut out = Vec::new();
+        for (key, block) in grid.keys().iter().zip(grid.blocks()) {
+            let b = super::super::sparse_grid::key_block(*key);
+            for (li, vox) in block.iter().enumerate() {
+                if vox.w > 0.0 {
+                    let c = [li % 8, (li / 8) % 8, li / 64];
+                    out.push(([0, 1, 2].map(|a| b[a] * BLOCK + c[a] as i64), vox.d, vox.w));
+                }
+            }
+        }
+        out.sort_by_key(|a| a.0);
+        out
+    }
+
+    #[test]
+    fn far_apart_pieces_bin_by_sorting_and_give_what_each_gives_alone() {
+        // two bumpy sheets 5000 voxels apart: the patch's block range is far larger
+        // than its triangle count, so binning takes the sorting path
+        let (n, h) = (12u32, 0.1);
+        let sheet = |off: f32| -> Vec<[f32; 3]> {
+            (0..n * n)
+                .map(|i| {
+                    let (x, y) = ((i % n) as f32 * 0.1, (i / n) as f32 * 0.1);
+                    [x + off, y + off, 0.05 * (3.0 * x).sin() * (2.0 * y).cos()]
+                })
+                .collect()
+        };
+        let faces: Vec<[u32; 3]> = (0..n - 1)
+            .flat_map(|j| {
+                (0..n - 1).flat_map(move |i| {
+                    let a = j * n + i;
+                    [[a, a + 1, a + n + 1], [a, a + n + 1, a + n]]
+                })
+            })
+            .collect();
+        let params = FusionParams {
+            voxel_size: h,
+            d_max: 3.0 * h,
+            cos_max: 0.5,
+            taper: 2.0 * h,
+        };
+        let (a, b) = (sheet(0.0), sheet(500.0));
+        let mut both_v = a.clone();
+        both_v.extend_from_slice(&b);
+        let mut both_f = faces.clone();
+        both_f.extend(faces.iter().map(|f| f.map(|i| i + n * n)));
+        let integrate = |grid: &mut SparseGrid, vertices: &[[f32; 3]], faces: &[[u32; 3]]| {
+            let patch = Patch {
+                vertices,
+                faces,
+                weight: 1.0,
+                confidence: None,
+            };
+            integrate_patch(grid, &params, &patch).unwrap();
+        };
+        let mut together = SparseGrid::new();
+        integrate(&mut together, &both_v, &both_f);
+        let mut apart = SparseGrid::new();
+        integrate(&mut apart, &a, &faces);
+        integrate(&mut apart, &b, &faces);
+        let (t, s) = (voxels_of(&together), voxels_of(&apart));
+        assert!(t.len() > 400, "{}", t.len());
+        assert_eq!(t, s);
     }
 
     #[test]

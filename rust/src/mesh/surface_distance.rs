@@ -55,9 +55,13 @@ pub fn surface_distances<'a>(
                 continue;
             }
             let q = verts[wu];
-            let e = (p[0] as f64 - q[0] as f64)
-                .hypot(p[1] as f64 - q[1] as f64)
-                .hypot(p[2] as f64 - q[2] as f64);
+            let (dx, dy, dz) = (
+                p[0] as f64 - q[0] as f64,
+                p[1] as f64 - q[1] as f64,
+                p[2] as f64 - q[2] as f64,
+            );
+            // f32 inputs: no overflow, so no need for hypot (a libm call)
+            let e = (dx * dx + dy * dy + dz * dz).sqrt();
             let nd = d + e;
             if nd < dist[wu] && nd <= limit {
                 dist[wu] = nd;
