@@ -241,6 +241,31 @@ def test_incremental_api_stats_and_inputs():
     assert 3.0 < ratio < 5.5, ratio
 
 
+def test_voxels_export_the_fused_field():
+    ps = views(sdf_sphere, 14, 32, 1.15, sigma=0.005)
+    vol = la.Fusion(0.08)
+    for p in ps:
+        vol.integrate(p, sigma=0.005)
+    vx = vol.voxels()
+    n = len(vx["sdf"])
+    assert n == vol.stats()["observed_voxels"]
+    assert vx["coords"].shape == (n, 3) and vx["coords"].dtype == np.int64
+    assert vx["points"].shape == (n, 3) and vx["normal"].shape == (n, 3)
+    assert vx["sdf"].dtype == np.float32 and vx["weight"].dtype == np.float32
+    np.testing.assert_array_equal(vx["points"], vx["coords"] * 0.08)
+    assert (vx["weight"] > 0).all()
+    # the field is the signed distance to the sphere (> 0 outside), with radial normals
+    true = sdf_sphere(vx["points"])
+    assert np.abs(vx["sdf"] - true).max() < 0.3 * 0.08
+    near = np.abs(true) < 0.08
+    radial = vx["points"][near] / np.linalg.norm(vx["points"][near], axis=1, keepdims=True)
+    assert np.einsum("ij,ij->i", vx["normal"][near], radial).min() > 0.9
+    assert np.allclose(np.linalg.norm(vx["normal"], axis=1), 1, atol=1e-3)
+    # a weight threshold keeps the better observed voxels only
+    heavy = vol.voxels(min_weight=float(np.median(vx["weight"])))
+    assert 0 < len(heavy["sdf"]) < n and (heavy["weight"] > np.median(vx["weight"])).all()
+
+
 def test_bad_input_is_explained():
     pts, faces = views(sdf_sphere, 1, 16, 1.15)[0]
     vol = la.Fusion(10.0)

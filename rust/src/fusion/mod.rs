@@ -7,6 +7,7 @@
 pub mod integrate;
 pub mod marching_cubes;
 pub mod mc_tables;
+pub mod pinholes;
 pub mod sparse_grid;
 
 pub use integrate::{FusionParams, IntegrateReport, Patch};
@@ -153,7 +154,7 @@ impl Fusion {
     }
 
     /// Polygonise the fused surface (SPEC §3 step 4): cubes whose eight corners all
-    /// have weight > `min_weight`. Pieces (face-connected components) of fewer than
+    /// have weight > `min_weight`, after filling pinholes (see [`pinholes`]). Pieces (face-connected components) of fewer than
     /// `min_piece_faces` faces are dropped unless every piece is that small: a lone
     /// voxel whose fused sign disagrees with all its neighbours — noise at the voxel
     /// scale — polygonises to a closed 8-face piece that no surface can be. Errors
@@ -192,7 +193,20 @@ impl Fusion {
                 self.d_max.unwrap_or(0.0)
             )));
         }
-        let (v, f) = marching_cubes::marching_cubes(&self.grid, h, min_weight as f32);
+        // pinholes (unobserved voxels enclosed by observed ones) are filled in a copy
+        let holes = pinholes::pinholes(&self.grid, min_weight as f32);
+        let filled;
+        let grid = if holes.is_empty() {
+            &self.grid
+        } else {
+            let mut g = self.grid.clone();
+            for &(b, li, v) in &holes {
+                g.blocks_mut()[b as usize][li as usize] = v;
+            }
+            filled = g;
+            &filled
+        };
+        let (v, f) = marching_cubes::marching_cubes(grid, h, min_weight as f32);
         if f.is_empty() && h > 0.5 * extent {
             return Err(Error::invalid(format!(
                 "no fully observed voxel cube crosses the surface: voxel size {h} exceeds \

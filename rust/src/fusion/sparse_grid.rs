@@ -181,6 +181,26 @@ impl SparseGrid {
         Some(&self.blocks[i as usize][local_index(c[0] & 7, c[1] & 7, c[2] & 7)])
     }
 
+    /// The voxels of weight > `min_weight`, in block order then local order:
+    /// coordinates (voxel indices, centres at `c·h`) and states.
+    pub fn observed(&self, min_weight: f32) -> Vec<([i64; 3], Voxel)> {
+        let mut out = Vec::new();
+        for (key, block) in self.keys.iter().zip(&self.blocks) {
+            let b = key_block(*key);
+            for (li, v) in block.iter().enumerate() {
+                if v.w > min_weight {
+                    let c = [
+                        li as i64 % BLOCK,
+                        (li as i64 / BLOCK) % BLOCK,
+                        li as i64 / 64,
+                    ];
+                    out.push(([0, 1, 2].map(|a| b[a] * BLOCK + c[a]), *v));
+                }
+            }
+        }
+        out
+    }
+
     /// Occupancy and memory.
     pub fn stats(&self) -> GridStats {
         let observed = self

@@ -7,9 +7,10 @@ use pyo3::exceptions::PyTypeError;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyTuple};
 
-use super::arrays::{attribute, float_rows, index_rows, AttrData};
+use super::arrays::{attribute, float_rows, index_rows, rows_to_py, vec_to_py, AttrData};
 use super::detach::run;
 use super::mesh::PyTriMesh;
+use crate::fusion::sparse_grid::decode_normal;
 use crate::fusion::Fusion;
 use crate::mesh::{Attribute, TriMesh};
 
@@ -129,6 +130,33 @@ impl PyFusion {
         Ok(PyTriMesh::wrap(run(py, || {
             inner.extract_mesh(min_weight, min_piece_faces)
         })?))
+    }
+
+    /// voxels(min_weight=0.0) -> dict: the fused field at the voxels of weight >
+    /// min_weight, in storage order — "coords" (n,3) int64 voxel indices, "points"
+    /// (n,3) float64 centres (coords × voxel_size), "sdf" (n,) float32 signed
+    /// distance (> 0 outside), "weight" (n,) float32, "normal" (n,3) float32.
+    #[pyo3(signature = (min_weight=0.0))]
+    fn voxels<'py>(&self, py: Python<'py>, min_weight: f64) -> PyResult<Bound<'py, PyDict>> {
+        let grid = self.inner.grid();
+        let h = self.inner.voxel_size();
+        let vox = run(py, || Ok(grid.observed(min_weight as f32)))?;
+        let coords: Vec<[i64; 3]> = vox.iter().map(|v| v.0).collect();
+        let points: Vec<[f64; 3]> = coords.iter().map(|c| c.map(|x| x as f64 * h)).collect();
+        let normals: Vec<[f32; 3]> = vox
+            .iter()
+            .map(|v| {
+                let n = decode_normal(v.1.n);
+                [n.x as f32, n.y as f32, n.z as f32]
+            })
+            .collect();
+        let d = PyDict::new(py);
+        d.set_item("coords", rows_to_py(py, coords))?;
+        d.set_item("points", rows_to_py(py, points))?;
+        d.set_item("sdf", vec_to_py(py, vox.iter().map(|v| v.1.d).collect()))?;
+        d.set_item("weight", vec_to_py(py, vox.iter().map(|v| v.1.w).collect()))?;
+        d.set_item("normal", rows_to_py(py, normals))?;
+        Ok(d)
     }
 
     /// stats() -> dict: voxels, observed_voxels, blocks, bytes, bytes_per_voxel,
