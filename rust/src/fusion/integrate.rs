@@ -313,7 +313,12 @@ fn normals_and_weights(params: &FusionParams, patch: &Patch<'_>) -> (Vec<[f32; 3
 #[derive(Default)]
 pub struct Scratch {
     preps: Vec<Option<Prep>>,
+    boxes: Vec<VoxelBox>,
 }
+
+/// A triangle's voxel box `[lo, hi]` (inclusive; empty when some `lo > hi`), or
+/// `None` when it is skipped.
+type VoxelBox = Option<[[i64; 3]; 2]>;
 
 impl std::fmt::Debug for Scratch {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -359,20 +364,28 @@ pub fn integrate_patch_with(
     let (normals, vw) = normals_and_weights(params, patch);
 
     // 1. prepare triangles (None = skipped)
-    let preps = &mut scratch.preps;
+    // and their voxel boxes apart (compact, for the passes over all triangles)
+    let Scratch { preps, boxes } = scratch;
     preps.clear();
+    boxes.clear();
+    boxes.resize(fs.len(), None);
     preps.par_extend(
         fs.par_iter()
+            .zip(boxes.par_iter_mut())
             .with_min_len(1024)
-            .map(|f| prepare(f, vs, &normals, &vw, h, dmax)),
+            .map(|(f, b)| {
+                let p = prepare(f, vs, &normals, &vw, h, dmax);
+                *b = p.as_ref().map(|p| [p.lo, p.hi]);
+                p
+            }),
     );
-    let preps: &[Option<Prep>] = preps;
-    report.skipped_triangles = preps.iter().filter(|p| p.is_none()).count();
+    let (preps, boxes): (&[Option<Prep>], &[VoxelBox]) = (preps, boxes);
+    report.skipped_triangles = boxes.iter().filter(|b| b.is_none()).count();
     let (mut glo, mut ghi) = ([i64::MAX; 3], [i64::MIN; 3]);
-    for p in preps.iter().flatten() {
+    for [lo, hi] in boxes.iter().flatten() {
         for k in 0..3 {
-            glo[k] = glo[k].min(p.lo[k]);
-            ghi[k] = ghi[k].max(p.hi[k]);
+            glo[k] = glo[k].min(lo[k]);
+            ghi[k] = ghi[k].max(hi[k]);
         }
     }
     if glo[0] == i64::MAX {
@@ -381,7 +394,7 @@ pub fn integrate_patch_with(
     check_range(glo, ghi, h)?;
 
     // 2. bin triangles to blocks; 3. one task per block, in key order
-    let (tasks, tri_of) = bin_to_blocks(preps, glo, ghi);
+    let (tasks, tri_of) = bin_to_blocks(boxes, glo, ghi);
     let before = grid.len();
     // A block is kept only if some voxel of it receives a candidate; allocate
     // lazily: first compute candidates per task, then insert and merge.
@@ -714,25 +727,25 @@ fn block_candidates(
 /// patch's block range when that is not much larger than the triangle count (the
 /// usual case), else a sort of `(key, triangle)` pairs; both give the same lists.
 fn bin_to_blocks(
-    preps: &[Option<Prep>],
+    boxes: &[VoxelBox],
     glo: [i64; 3],
     ghi: [i64; 3],
 ) -> (Vec<(u64, usize, usize)>, Vec<u32>) {
     let (blo, bhi) = (glo.map(|x| x >> 3), ghi.map(|x| x >> 3));
     let dim = [0, 1, 2].map(|a| (bhi[a] - blo[a] + 1) as u64);
     let cells = dim[0].saturating_mul(dim[1]).saturating_mul(dim[2]);
-    if cells <= (8 * preps.len() as u64).max(1 << 16) {
-        bin_counting(preps, blo, dim)
+    if cells <= (8 * boxes.len() as u64).max(1 << 16) {
+        bin_counting(boxes, blo, dim)
     } else {
-        bin_sorted(preps)
+        bin_sorted(boxes)
     }
 }
 
-/// The block range of a prepared triangle's box (`None` when it is empty or skipped).
-fn block_range(p: &Option<Prep>) -> Option<([i64; 3], [i64; 3])> {
-    match p {
-        Some(p) if p.lo.iter().zip(&p.hi).all(|(l, h)| l <= h) => {
-            Some((p.lo.map(|x| x >> 3), p.hi.map(|x| x >> 3)))
+/// The block range of a triangle's voxel box (`None` when it is empty or skipped).
+fn block_range(b: &VoxelBox) -> Option<([i64; 3], [i64; 3])> {
+    match b {
+        Some([lo, hi]) if lo.iter().zip(hi).all(|(l, h)| l <= h) => {
+            Some((lo.map(|x| x >> 3), hi.map(|x| x >> 3)))
         }
         _ => None,
     }
@@ -740,7 +753,7 @@ fn block_range(p: &Option<Prep>) -> Option<([i64; 3], [i64; 3])> {
 
 /// [`bin_to_blocks`] by a counting sort over the `dim` blocks from `blo`.
 fn bin_counting(
-    preps: &[Option<Prep>],
+    boxes: &[VoxelBox],
     blo: [i64; 3],
     dim: [u64; 3],
 ) -> (Vec<(u64, usize, usize)>, Vec<u32>) {
@@ -752,8 +765,8 @@ fn bin_counting(
                 + (b[2] - blo[2]) as u64) as usize
         };
         let each = |f: &mut dyn FnMut(usize, u32)| {
-            for (t, p) in preps.iter().enumerate() {
-                if let Some((bl, bh)) = range(p) {
+            for (t, b) in boxes.iter().enumerate() {
+                if let Some((bl, bh)) = range(b) {
                     for bx in bl[0]..=bh[0] {
                         for by in bl[1]..=bh[1] {
                             for bz in bl[2]..=bh[2] {
@@ -792,9 +805,9 @@ fn bin_counting(
 }
 
 /// [`bin_to_blocks`] by sorting `(block key, triangle)` pairs.
-fn bin_sorted(preps: &[Option<Prep>]) -> (Vec<(u64, usize, usize)>, Vec<u32>) {
+fn bin_sorted(boxes: &[VoxelBox]) -> (Vec<(u64, usize, usize)>, Vec<u32>) {
     let range = block_range;
-    let mut pairs: Vec<(u64, u32)> = preps
+    let mut pairs: Vec<(u64, u32)> = boxes
         .par_iter()
         .enumerate()
         .with_min_len(1024)
