@@ -287,8 +287,11 @@ fn validate(params: &FusionParams, patch: &Patch<'_>) -> Result<()> {
 fn normals_and_weights(params: &FusionParams, patch: &Patch<'_>) -> (Vec<[f32; 3]>, Vec<f64>) {
     let (vs, fs) = (patch.vertices, patch.faces);
     let h = params.voxel_size;
-    let (normals, _) = vertex_normals(vs, fs);
-    let graph = EdgeGraph::with_median_edge(vs, fs);
+    // independent steps run side by side (the graph and the taper are partly serial)
+    let ((normals, _), graph) = rayon::join(
+        || vertex_normals(vs, fs),
+        || EdgeGraph::with_median_edge(vs, fs),
+    );
     // Beyond the paper: normals at the voxel scale. Eq. 1 normals of a patch sampled
     // much finer than the voxels are as noisy as its samples, and their normal
     // volumes fold; Jacobi-smoothing them over a few voxel lengths ((4h/edge)² steps)
@@ -300,9 +303,13 @@ fn normals_and_weights(params: &FusionParams, patch: &Patch<'_>) -> (Vec<[f32; 3
     } else {
         0
     };
-    let normals = smooth_normals(&graph, &normals, iterations);
-    let taper = taper_from(&graph, vs, params.taper);
+    let (normals, taper) = rayon::join(
+        || smooth_normals(&graph, &normals, iterations),
+        || taper_from(&graph, vs, params.taper),
+    );
     let vw: Vec<f64> = (0..vs.len())
+        .into_par_iter()
+        .with_min_len(4096)
         .map(|v| patch.weight * taper[v] as f64 * patch.confidence.map_or(1.0, |c| c[v] as f64))
         .collect();
     (normals, vw)
@@ -757,50 +764,54 @@ fn bin_counting(
     blo: [i64; 3],
     dim: [u64; 3],
 ) -> (Vec<(u64, usize, usize)>, Vec<u32>) {
-    let range = block_range;
-    {
-        let cells = (dim[0] * dim[1] * dim[2]) as usize;
-        let cell = |b: [i64; 3]| {
-            (((b[0] - blo[0]) as u64 * dim[1] + (b[1] - blo[1]) as u64) * dim[2]
-                + (b[2] - blo[2]) as u64) as usize
-        };
-        let each = |f: &mut dyn FnMut(usize, u32)| {
-            for (t, b) in boxes.iter().enumerate() {
-                if let Some((bl, bh)) = range(b) {
-                    for bx in bl[0]..=bh[0] {
-                        for by in bl[1]..=bh[1] {
-                            for bz in bl[2]..=bh[2] {
-                                f(cell([bx, by, bz]), t as u32);
-                            }
-                        }
+    let cells = (dim[0] * dim[1] * dim[2]) as usize;
+    let cell = |b: [i64; 3]| {
+        (((b[0] - blo[0]) as u64 * dim[1] + (b[1] - blo[1]) as u64) * dim[2]
+            + (b[2] - blo[2]) as u64) as usize
+    };
+    let mut start = vec![0usize; cells + 1];
+    for_each_cell(boxes, cell, |c, _| start[c + 1] += 1);
+    for c in 0..cells {
+        start[c + 1] += start[c];
+    }
+    let mut fill = start.clone();
+    let mut tri_of = vec![0u32; start[cells]];
+    for_each_cell(boxes, cell, |c, t| {
+        tri_of[fill[c]] = t;
+        fill[c] += 1;
+    });
+    let (d1, d2) = (dim[1] as usize, dim[2] as usize);
+    let tasks = (0..cells)
+        .filter(|&c| start[c + 1] > start[c])
+        .map(|c| {
+            let b = [
+                blo[0] + (c / (d1 * d2)) as i64,
+                blo[1] + ((c / d2) % d1) as i64,
+                blo[2] + (c % d2) as i64,
+            ];
+            (block_key(b), start[c], start[c + 1])
+        })
+        .collect();
+    (tasks, tri_of)
+}
+
+/// `f(cell, triangle)` for every block cell of every triangle's box, in triangle order.
+#[inline]
+fn for_each_cell(
+    boxes: &[VoxelBox],
+    cell: impl Fn([i64; 3]) -> usize,
+    mut f: impl FnMut(usize, u32),
+) {
+    for (t, b) in boxes.iter().enumerate() {
+        if let Some((bl, bh)) = block_range(b) {
+            for bx in bl[0]..=bh[0] {
+                for by in bl[1]..=bh[1] {
+                    for bz in bl[2]..=bh[2] {
+                        f(cell([bx, by, bz]), t as u32);
                     }
                 }
             }
-        };
-        let mut start = vec![0usize; cells + 1];
-        each(&mut |c, _| start[c + 1] += 1);
-        for c in 0..cells {
-            start[c + 1] += start[c];
         }
-        let mut fill = start.clone();
-        let mut tri_of = vec![0u32; start[cells]];
-        each(&mut |c, t| {
-            tri_of[fill[c]] = t;
-            fill[c] += 1;
-        });
-        let (d1, d2) = (dim[1] as usize, dim[2] as usize);
-        let tasks = (0..cells)
-            .filter(|&c| start[c + 1] > start[c])
-            .map(|c| {
-                let b = [
-                    blo[0] + (c / (d1 * d2)) as i64,
-                    blo[1] + ((c / d2) % d1) as i64,
-                    blo[2] + (c % d2) as i64,
-                ];
-                (block_key(b), start[c], start[c + 1])
-            })
-            .collect();
-        (tasks, tri_of)
     }
 }
 
