@@ -117,8 +117,16 @@ impl NvTriangle {
     /// plane); `None` when `T(d)` is degenerate or has folded over (eq. 9 check).
     #[inline]
     pub fn barycentric_at(&self, p: DVec3, d: f64) -> Option<(f64, f64)> {
+        self.barycentric_and_fold(p, d).map(|(a, b, _)| (a, b))
+    }
+
+    /// [`Self::barycentric_at`] and `n(d)·n0 / |n0|²` (1 for parallel normals, → 0 as
+    /// `T(d)` collapses).
+    #[inline]
+    fn barycentric_and_fold(&self, p: DVec3, d: f64) -> Option<(f64, f64, f64)> {
         let n = self.n0 + self.n1 * d + self.n2 * (d * d);
-        if n.dot(self.n0) <= 0.0 {
+        let along = n.dot(self.n0);
+        if along <= 0.0 {
             return None;
         }
         let nn = n.length_squared();
@@ -132,7 +140,7 @@ impl NvTriangle {
         // P = A + β AB + γ AC (in the plane)
         let beta = ap.cross(ac).dot(n) / nn;
         let gamma = ab.cross(ap).dot(n) / nn;
-        Some((1.0 - beta - gamma, beta))
+        Some((1.0 - beta - gamma, beta, along / self.n0.length_squared()))
     }
 
     /// Map `p` into this triangle's normal volume within `|d| ≤ window`: the valid
@@ -163,15 +171,17 @@ impl NvTriangle {
                     continue;
                 }
             }
-            if let Some((alpha, beta)) = self.barycentric_at(p, d) {
+            if let Some((alpha, beta, fold)) = self.barycentric_and_fold(p, d) {
                 let gamma = 1.0 - alpha - beta;
                 if alpha >= -eps && beta >= -eps && gamma >= -eps {
                     let c = NvCoord { alpha, beta, d };
                     // where converging normals collapse T(d) (their focal point) g(d)
                     // vanishes without P lying in T(d): accept only roots that give P back
-                    // (sizes in the L1 norm: within √3 of the Euclidean ones, no sqrt)
+                    // (sizes in the L1 norm: within √3 of the Euclidean ones, no sqrt).
+                    // While |n(d)| ≥ |n0|/4, P lies in the plane of T(d) to the root's
+                    // precision and is given back to rounding: no need to check.
                     let tol = 1e-9 * (self.size + (p - self.va).abs().element_sum());
-                    if (self.point(c) - p).length_squared() <= tol * tol {
+                    if fold >= 0.25 || (self.point(c) - p).length_squared() <= tol * tol {
                         best = Some(c);
                     }
                 }
@@ -219,7 +229,8 @@ fn quadratic_roots(a: f64, b: f64, c: f64, out: &mut [f64; 2]) -> usize {
 
 /// Solve on a bracket `[lo, hi]` where `g(lo)` and `g(hi)` differ in sign and `g` is
 /// monotone: safeguarded Newton from `start`, falling back to bisection. Stops when
-/// a step is below 1e-14 of the bracket (the next would change `x` by its square).
+/// a step, or the step that would follow it (Newton converges quadratically near a
+/// simple root), is below 1e-14 of the bracket.
 #[inline]
 fn polish(c: [f64; 4], mut lo: f64, mut hi: f64, mut glo: f64, start: f64) -> f64 {
     let mut x = start;
@@ -237,11 +248,19 @@ fn polish(c: [f64; 4], mut lo: f64, mut hi: f64, mut glo: f64, start: f64) -> f6
         }
         let dg = deriv(c, x);
         let mut nx = x - gx / dg;
-        if !(nx > lo && nx < hi && nx.is_finite()) {
+        let newton = nx > lo && nx < hi && nx.is_finite();
+        if !newton {
             nx = 0.5 * (lo + hi);
         }
         let step = (nx - x).abs();
-        if step <= tol || step <= 4.0 * f64::EPSILON * x.abs() || hi - lo == 0.0 {
+        // after a Newton step, quadratic convergence: the next step would be about
+        // |g''/2g'|·step²; stop when that (×4) is below the tolerance too
+        let next = if newton {
+            4.0 * (c[2] + 3.0 * c[3] * nx).abs() / dg.abs() * step * step
+        } else {
+            f64::INFINITY
+        };
+        if step <= tol || next <= tol || step <= 4.0 * f64::EPSILON * x.abs() || hi - lo == 0.0 {
             return nx;
         }
         if nx == lo || nx == hi {
