@@ -202,14 +202,16 @@ def test_makehuman_body_plays_the_walk_without_nan(shared_data: Path):
         assert np.isfinite(out).all()
 
 
-def _walk_stretch(shared_data: Path, body, skel, b) -> float:
+def _walk_stretch(shared_data: Path, body, skel, b, step: int = 3) -> float:
+    """Largest edge stretch over the walk (every ``step``-th frame); no frame has a NaN."""
     motion = dq.walk(shared_data, skel)
     e = dq.edges(body)
     rest = body.vertices.astype(np.float64)
     out = np.empty((body.n_vertices, 3), dtype=np.float32)
     worst = 1.0
-    for f in range(0, motion.frames, 3):
+    for f in range(0, motion.frames, step):
         b.deform_into(motion.pose(f), out)
+        assert np.isfinite(out).all(), f"NaN at frame {f}"
         worst = max(worst, dq.edge_stretch(rest, out.astype(np.float64), e))
     return worst
 
@@ -223,8 +225,7 @@ def test_makehuman_walk_keeps_the_torso_off_the_arms_and_the_seams_closed(shared
     assert arm.sum() > 500
     assert not np.any(torso & arm), np.flatnonzero(torso & arm)
     # the seams between segments that share no joint (chest/arm, the two thighs, the
-    # face bones) are blended; unblended they tore edges to ~16x over this walk, and
-    # LBS with the artist's weights reaches ~4.1x (measured: 2.08)
+    # face bones) are blended; unblended they tore edges to ~16x over this walk
     r = b.report
     assert r["seam_edges"] > 0 and r["seam_blended"] > 0
     worst = _walk_stretch(shared_data, body, skel, b)
@@ -232,15 +233,13 @@ def test_makehuman_walk_keeps_the_torso_off_the_arms_and_the_seams_closed(shared
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="known: a few edges still stretch past 2x over the walk (worst ~2.08x, 4 edges "
-    "sampled every third frame, on the inner thigh inside the blend zone of the seam "
-    "between the two legs); LBS with the artist's weights reaches ~4.1x",
-)
 def test_makehuman_walk_keeps_edges_under_2x(shared_data: Path):
+    # the issue's target, every frame: no edge past 2x (measured 1.59, on the inner
+    # thigh in the blend zone of the seam between the legs; LBS with the artist's
+    # weights reaches ~4.1x, the earlier blend profile 2.08x)
     body, skel, _joints, _weights, b = _makehuman(shared_data)
-    assert _walk_stretch(shared_data, body, skel, b) < 2.0
+    worst = _walk_stretch(shared_data, body, skel, b, step=1)
+    assert worst < 1.8, worst
 
 
 def _random_pose(skel, rng: np.random.Generator, max_deg: float) -> Pose:

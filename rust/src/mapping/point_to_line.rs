@@ -33,8 +33,9 @@
 //! 3. **Seam blending** (beyond the paper, [`super::seam_blend`]): around the edges that
 //!    still join segments sharing no joint (the armpit, the inner thighs, the face bones
 //!    of one hub) a vertex also carries the terms of the segments nearby on the surface,
-//!    with weights falling continuously to zero over twice the distance to the nearest bone,
-//!    so those seams stretch instead of tearing ([`BindReport::seam_blended`]).
+//!    with weights ramping linearly from the seam mixture to zero over twice the distance
+//!    to the nearest bone, then smoothed over a few sweeps of neighbour averaging, so those
+//!    seams stretch instead of tearing ([`BindReport::seam_blended`]).
 //!
 //! Segments with both joints outside the mesh (face bones of a game rig, a tongue in an
 //! open mouth) are never attached ([`BindReport::outside_segments`]). User
@@ -252,15 +253,16 @@ const CONFLICT_COST: f64 = 1.0;
 const TRUNK_BIAS: f64 = 0.2;
 /// Terms of the seam blend (other segments than the vertex's own) lighter than this are
 /// dropped and the rest renormalised (each term is exact at rest, so the rest pose stays
-/// exact). Dropping makes a small jump in the weights: at 3% the MakeHuman walk's worst
-/// edge was 2.25×, at 1% 2.08× (80k terms for 13.4k vertices against 64k), at 0 2.07×
-/// (97k terms).
+/// exact). Dropping makes a small jump in the weights: with the earlier blend profile at
+/// 3% the MakeHuman walk's worst edge was 2.25×, at 1% 2.08×, at 0 2.07×.
 const MIN_SEAM_TERM: f64 = 0.01;
 /// Blend radius around seams in units of the vertex's distance to the nearest segment.
-/// Measured on the MakeHuman body (worst edge stretch over CMU 02_01 / 01_01 / 05_06,
-/// smallest walk volume): 1 → 2.68 / 6.3 / 8.0, 0.975; 1.5 → 2.28 / 5.8 / 6.8, 0.967;
-/// 2 → 2.25 / 4.8 / 5.9, 0.957; wider gets worse again (terms reach across the body:
-/// ≈2.4 at 3 and ≈3.8 at 4 over the walk).
+/// Measured on the MakeHuman body with the linear ramp and smoothing of
+/// [`super::seam_blend`] (worst edge stretch over CMU 02_01 / 01_01 / 05_06, smallest walk
+/// volume; CesiumMan, 40 random poses ≤ 45°): 1.5 → 1.68 / 3.9 / 8.9, 0.968, 2.52;
+/// 2 → 1.59 / 3.4 / 7.9, 0.960, 2.10; 2.5 → 1.67 / 3.4 / 7.4, 0.952, 1.68 (wider costs
+/// volume: the blend of positions cuts the corner between two segments). With the earlier
+/// blend profile: 1 → 2.68 / 6.3 / 8.0; 1.5 → 2.28 / 5.8 / 6.8; 2 → 2.08 / 4.8 / 5.9.
 const SEAM_WIDTH: f64 = 2.0;
 /// Sweeps of the regularisation at most (it stops when nothing changes).
 const MAX_SWEEPS: usize = 50;

@@ -13,16 +13,39 @@
 //!   the nearest seam vertex; `R(v)` the blend radius given by the caller (the
 //!   distance from `v` to the nearest bone times a constant: about the limb's thickness, a
 //!   continuous function of the position, so both sides of a seam agree on it);
-//! * in the zone `g_c < R`, with `z = 1 − g_c/R`: weight 1 for the vertex's own segment
-//!   and `z · (1 − g_k/R)` for every other segment `k` whose nearest vertex on the
-//!   surface is at `g_k < R`, normalised.
+//! * in the zone `g_c < R`, with `z = 1 − g_c/R` and `g_k` the surface distance to the
+//!   nearest vertex of segment `k`: the **seam mixture** `M` gives the own segment 1 and
+//!   every other segment with `g_k < R` the raw weight `1 − g_k/R`, normalised (on the
+//!   seam itself both sides see both segments at `g ≈ 0`: about half each);
+//! * the weights **ramp linearly** from the seam mixture on the seam to the own segment
+//!   alone at the zone's rim: `w = (1 − z)·own + z·M`;
+//! * [`SMOOTHING_SWEEPS`] sweeps of neighbour averaging inside the zone (the rim and
+//!   everything outside fixed) remove the jagged steps the per-vertex radius and the
+//!   per-vertex mixtures leave between neighbours.
 //!
-//! Both sides of a seam edge then take about half of each segment, the weights fall
-//! continuously to the single own segment at the zone's edge, and far from seams
-//! nothing changes (the cylinder of §7 has no seam). Every term is exact at rest and
-//! the weights sum to 1, so the rest pose stays exact.
+//! The earlier form `w_k ∝ z·(1 − g_k/R)` against 1 for the own segment made the ramp
+//! steep where several segments meet (the own weight falls as `1/(1 + n·z²)` with `n`
+//! others: on the MakeHuman inner thigh it fell from 0.78 to 0.56 across one edge,
+//! about three times the zone's mean slope), and the edges there stretched by the
+//! weight step times how far apart the two legs move the vertex (≈ 1.5 dm in the
+//! walk). The linear ramp spreads the change evenly over the zone.
+//!
+//! The weights fall continuously to the single own segment at the zone's edge, and far
+//! from seams nothing changes (the cylinder of §7 has no seam). Every term is exact at
+//! rest and the weights sum to 1, so the rest pose stays exact.
 
 use crate::mesh::{surface_distances, EdgeGraph};
+
+/// Sweeps of neighbour averaging of the blend weights inside the seam zone. Measured on
+/// the MakeHuman body (worst edge stretch over CMU 02_01 / 01_01 / 05_06 with the linear
+/// ramp): 0 → 1.84 / 4.70 / 6.4, 1 → 1.72 / 3.91 / 7.1, 3 → 1.59 / 3.37 / 7.9; more
+/// sweeps carry segments far from their own vertices (the walk is back to 2.0 at 60).
+/// The 05_06 worst edge rises because the averaging carries a little more weight of the
+/// foot into the toes, whose term tears by itself at the hub of five toe planes (see
+/// docs/deform.md); the number of edges past 2× there falls (431 → 304).
+pub(crate) const SMOOTHING_SWEEPS: usize = 3;
+/// Weights under this are dropped during the sweeps (the caller drops terms under 1%).
+const NEGLIGIBLE: f64 = 1e-4;
 
 /// What [`seam_weights`] found.
 pub(crate) struct SeamBlend {
@@ -97,8 +120,7 @@ pub(crate) fn seam_weights(
         for &v in &reached {
             let vu = v as usize;
             if labels[vu] != k && gk[vu] < radius[vu] {
-                let z = 1.0 - gc[vu] / radius[vu];
-                let w = z * (1.0 - gk[vu] / radius[vu]);
+                let w = 1.0 - gk[vu] / radius[vu];
                 if w > 1e-3 {
                     if weights[vu].is_empty() {
                         weights[vu].push((labels[vu], 1.0));
@@ -110,15 +132,96 @@ pub(crate) fn seam_weights(
         }
         i = j;
     }
-    for w in &mut weights {
-        let sum: f64 = w.iter().map(|e| e.1).sum();
-        for e in w.iter_mut() {
-            e.1 /= sum;
+    // w = (1 − z)·own + z·M, M the normalised seam mixture (own first)
+    for (v, w) in weights.iter_mut().enumerate() {
+        if w.is_empty() {
+            continue;
         }
+        let sum: f64 = w.iter().map(|e| e.1).sum();
+        let z = (1.0 - gc[v] / radius[v]).clamp(0.0, 1.0);
+        for (i, e) in w.iter_mut().enumerate() {
+            e.1 = z * e.1 / sum + if i == 0 { 1.0 - z } else { 0.0 };
+        }
+        tidy(labels[v], w);
+    }
+    let zone: Vec<usize> = zone.iter().map(|&v| v as usize).collect();
+    for _ in 0..SMOOTHING_SWEEPS {
+        smooth_sweep(verts, nb, labels, &zone, &mut weights);
     }
     SeamBlend {
         weights,
         seam_edges,
+    }
+}
+
+/// Drop negligible weights, renormalise, own label first; a lone own label becomes the
+/// empty list (unblended).
+fn tidy(own: usize, w: &mut Vec<(usize, f64)>) {
+    w.retain(|e| e.0 == own || e.1 > NEGLIGIBLE);
+    match w.iter().position(|e| e.0 == own) {
+        Some(i) => w.swap(0, i),
+        None => w.insert(0, (own, 0.0)),
+    }
+    let sum: f64 = w.iter().map(|e| e.1).sum();
+    for e in w.iter_mut() {
+        e.1 /= sum;
+    }
+    if w.len() == 1 {
+        w.clear();
+    }
+}
+
+/// One sweep of neighbour averaging over the `zone` vertices (Jacobi: every new value
+/// from the previous sweep's): half the vertex's own weights plus half the mean of its
+/// neighbours' weighted by inverse rest edge length. Vertices outside the zone keep
+/// their single own label. Parallel over the zone vertices, deterministic.
+fn smooth_sweep(
+    verts: &[[f32; 3]],
+    nb: &EdgeGraph,
+    labels: &[usize],
+    zone: &[usize],
+    weights: &mut [Vec<(usize, f64)>],
+) {
+    use rayon::prelude::*;
+    let inv_len = |a: usize, b: usize| {
+        let (p, q) = (verts[a], verts[b]);
+        let d = (0..3)
+            .map(|i| (p[i] as f64 - q[i] as f64).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        1.0 / d.max(1e-12)
+    };
+    let prev: &[Vec<(usize, f64)>] = weights;
+    let next: Vec<Vec<(usize, f64)>> = zone
+        .par_iter()
+        .with_min_len(64)
+        .map(|&v| {
+            let mut acc: Vec<(usize, f64)> = Vec::new();
+            let mut add = |u: usize, c: f64| {
+                let own = [(labels[u], 1.0)];
+                let list: &[(usize, f64)] = if prev[u].is_empty() { &own } else { &prev[u] };
+                for &(k, w) in list {
+                    match acc.iter_mut().find(|e| e.0 == k) {
+                        Some(e) => e.1 += c * w,
+                        None => acc.push((k, c * w)),
+                    }
+                }
+            };
+            add(v, 0.5);
+            let total: f64 = nb
+                .neighbours(v)
+                .iter()
+                .map(|&u| inv_len(v, u as usize))
+                .sum();
+            for &u in nb.neighbours(v) {
+                add(u as usize, 0.5 * inv_len(v, u as usize) / total);
+            }
+            tidy(labels[v], &mut acc);
+            acc
+        })
+        .collect();
+    for (&v, w) in zone.iter().zip(next) {
+        weights[v] = w;
     }
 }
 
@@ -143,6 +246,44 @@ mod tests {
     }
 
     #[test]
+    fn several_segments_across_a_seam_still_ramp_evenly() {
+        // labels 1 and 2 (rails y = 0 and y = 1) beyond x = 10.5, all incompatible: the
+        // own label 0's weight falls evenly towards the seam (no step over 1.45 times the
+        // mean; the earlier form 1 / (1 + n z²) with n others reached 1.5 here, and more
+        // with more segments)
+        let (v, f) = strip(21);
+        let nb = EdgeGraph::new(v.len(), &f);
+        let labels: Vec<usize> = v
+            .iter()
+            .map(|p| if p[0] < 10.5 { 0 } else { 1 + p[1] as usize })
+            .collect();
+        let radius = vec![6.0; v.len()];
+        let b = seam_weights(&v, &nb, &labels, |a, c| a == c, &radius);
+        let own = |i: usize| {
+            let w = &b.weights[2 * i];
+            if w.is_empty() {
+                1.0
+            } else {
+                assert_eq!(w[0].0, 0);
+                w[0].1
+            }
+        };
+        let drop = own(4) - own(10);
+        assert!(drop > 0.4, "{drop}");
+        for i in 4..10 {
+            let d = own(i) - own(i + 1);
+            assert!(
+                d >= 0.0 && d < 1.45 * drop / 6.0,
+                "step {i}: {d} vs mean {}",
+                drop / 6.0
+            );
+        }
+        for w in b.weights.iter().filter(|w| !w.is_empty()) {
+            assert!((w.iter().map(|e| e.1).sum::<f64>() - 1.0).abs() < 1e-12);
+        }
+    }
+
+    #[test]
     fn weights_fall_off_from_a_seam_and_only_across_incompatible_labels() {
         let (v, f) = strip(21);
         let nb = EdgeGraph::new(v.len(), &f);
@@ -158,9 +299,19 @@ mod tests {
             let w = &b.weights[2 * i];
             w.iter().find(|e| e.0 != labels[2 * i]).map_or(0.0, |e| e.1)
         };
+        // the strip is symmetric under the point reflection through (10.5, 0.5), which
+        // maps vertex (10, 0) to (11, 1)
+        let w_top = |i: usize| {
+            let w = &b.weights[2 * i + 1];
+            w.iter()
+                .find(|e| e.0 != labels[2 * i + 1])
+                .map_or(0.0, |e| e.1)
+        };
         assert!(
-            (w_other(10) - w_other(11)).abs() < 1e-12,
-            "symmetric about the seam"
+            (w_other(10) - w_top(11)).abs() < 1e-9,
+            "symmetric about the seam: {} vs {}",
+            w_other(10),
+            w_top(11)
         );
         assert!(w_other(10) > 0.35 && w_other(10) < 0.5);
         // monotone decreasing away from the seam, zero beyond the radius
@@ -171,6 +322,14 @@ mod tests {
         for w in b.weights.iter().filter(|w| !w.is_empty()) {
             assert!((w.iter().map(|e| e.1).sum::<f64>() - 1.0).abs() < 1e-12);
         }
+        // the ramp is even: no step between neighbours much steeper than the mean slope
+        // from the seam to the rim
+        let steps: Vec<f64> = (6..10).map(|i| w_other(i + 1) - w_other(i)).collect();
+        let mean = w_other(10) / 4.0;
+        assert!(
+            steps.iter().all(|&d| d > 0.0 && d < 1.6 * mean),
+            "{steps:?} vs {mean}"
+        );
         // compatible labels: nothing blended
         let none = seam_weights(&v, &nb, &labels, |_, _| true, &radius);
         assert_eq!(none.seam_edges, 0);
