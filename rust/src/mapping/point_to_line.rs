@@ -262,7 +262,8 @@ const MIN_SEAM_TERM: f64 = 0.01;
 /// volume; CesiumMan, 40 random poses ≤ 45°): 1.5 → 1.68 / 3.9 / 8.9, 0.968, 2.52;
 /// 2 → 1.59 / 3.4 / 7.9, 0.960, 2.10; 2.5 → 1.67 / 3.4 / 7.4, 0.952, 1.68 (wider costs
 /// volume: the blend of positions cuts the corner between two segments). With the earlier
-/// blend profile: 1 → 2.68 / 6.3 / 8.0; 1.5 → 2.28 / 5.8 / 6.8; 2 → 2.08 / 4.8 / 5.9.
+/// blend profile and a 3% threshold: 1 → 2.68 / 6.3 / 8.0; 1.5 → 2.28 / 5.8 / 6.8;
+/// 2 → 2.25 / 4.8 / 5.9.
 const SEAM_WIDTH: f64 = 2.0;
 /// Sweeps of the regularisation at most (it stops when nothing changes).
 const MAX_SWEEPS: usize = 50;
