@@ -284,6 +284,27 @@ mod tests {
     }
 
     #[test]
+    fn independent_of_the_thread_count() {
+        let (v, f) = strip(401);
+        let nb = EdgeGraph::new(v.len(), &f);
+        let labels: Vec<usize> = v
+            .iter()
+            .map(|p| if p[0] < 200.5 { 0 } else { 1 + p[1] as usize })
+            .collect();
+        let radius: Vec<f64> = v.iter().map(|p| 60.0 + 0.01 * p[0] as f64).collect();
+        let run = |threads: usize| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap()
+                .install(|| seam_weights(&v, &nb, &labels, |a, c| a == c, &radius).weights)
+        };
+        let one = run(1);
+        assert!(one.iter().filter(|w| !w.is_empty()).count() > 200);
+        assert_eq!(one, run(3));
+    }
+
+    #[test]
     fn weights_fall_off_from_a_seam_and_only_across_incompatible_labels() {
         let (v, f) = strip(21);
         let nb = EdgeGraph::new(v.len(), &f);
