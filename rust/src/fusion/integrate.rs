@@ -536,8 +536,14 @@ fn prepare(
     let tlo = p[0].min(p[1]).min(p[2]);
     let thi = p[0].max(p[1]).max(p[2]);
     let slab = u.abs() * dmax + DVec3::splat(reach);
-    let lo = (lo.max(tlo - slab) / h).ceil();
-    let hi = (hi.min(thi + slab) / h).floor();
+    // voxel index ranges (out-of-range values saturate and are rejected by check_range)
+    let idx = |x: f64| x.clamp(-1e18, 1e18);
+    let lo = (lo.max(tlo - slab) / h)
+        .to_array()
+        .map(|x| ceil_i64(idx(x)));
+    let hi = (hi.min(thi + slab) / h)
+        .to_array()
+        .map(|x| floor_i64(idx(x)));
     let l2 = l * l;
     let abs_n = u.abs();
     let axis = if abs_n.x >= abs_n.y && abs_n.x >= abs_n.z {
@@ -574,8 +580,8 @@ fn prepare(
         rows: Rows::new(axis, nv.va, h, &cons[..nc]),
         reach,
         w,
-        lo: [lo.x as i64, lo.y as i64, lo.z as i64],
-        hi: [hi.x as i64, hi.y as i64, hi.z as i64],
+        lo,
+        hi,
     })
 }
 
