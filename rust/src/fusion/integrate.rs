@@ -184,9 +184,9 @@ const ROWS: usize = 4;
 const BIG: f64 = 1e300;
 
 impl Rows {
-    /// The constraints `g·(q − V_a) ≤ c0 + ms·slack` for `(g, c0, ms)` in `cons`.
-    fn new(k: usize, va: DVec3, h: f64, cons: &[(DVec3, f64, f64)]) -> Self {
-        let (i, j) = ((k + 1) % 3, (k + 2) % 3);
+    /// The constraints `g·(q − V_a) ≤ c0 + ms·slack` for `(g, c0, ms)` in `cons`,
+    /// iterated over `x_i` (outer), `x_j`, then columns along `x_k`.
+    fn new([i, j, k]: [usize; 3], va: DVec3, h: f64, cons: &[(DVec3, f64, f64)]) -> Self {
         let mut rows = Rows {
             ijk: [i, j, k],
             up: [[BIG, 0.0, 0.0, 0.0]; ROWS],
@@ -553,6 +553,13 @@ fn prepare(
     } else {
         2
     };
+    // the outer loop runs along the shorter of the other two extents (fewer rows)
+    let (a, b) = ((axis + 1) % 3, (axis + 2) % 3);
+    let ijk = if hi[a] - lo[a] <= hi[b] - lo[b] {
+        [a, b, axis]
+    } else {
+        [b, a, axis]
+    };
     let mut cons = [(DVec3::ZERO, 0.0, 0.0); 7];
     cons[0] = (u, uslab[1], 0.0);
     cons[1] = (-u, -uslab[0], 0.0);
@@ -577,7 +584,7 @@ fn prepare(
             l / nv.e2.length(),
             l / nv.e1.length(),
         ],
-        rows: Rows::new(axis, nv.va, h, &cons[..nc]),
+        rows: Rows::new(ijk, nv.va, h, &cons[..nc]),
         reach,
         w,
         lo,
@@ -668,7 +675,10 @@ fn block_candidates(
             let xif = xi as f64;
             let up: [[f64; 2]; ROWS] = std::array::from_fn(|c| at(&rows.up[c], xif));
             let low: [[f64; 2]; ROWS] = std::array::from_fn(|c| at(&rows.low[c], xif));
-            let free: [[f64; 2]; ROWS] = std::array::from_fn(|c| at(&rows.free[c], xif));
+            let mut free = [[0.0; 2]; ROWS];
+            for c in 0..nf {
+                free[c] = at(&rows.free[c], xif);
+            }
             let mut seen = false;
             for xj in lo[j]..=hi[j] {
                 let xjf = xj as f64;
