@@ -15,7 +15,7 @@
 use rayon::prelude::*;
 
 use super::mc_tables::{cases, edge_corner_axis};
-use super::sparse_grid::{block_key, key_block, local_index, SparseGrid, Voxel, BLOCK};
+use super::sparse_grid::{block_key, key_block, local_index, Block, SparseGrid, Voxel, BLOCK};
 
 const CENTRE_TAG: u32 = 0x8000_0000;
 
@@ -26,8 +26,23 @@ pub fn marching_cubes(
     h: f64,
     min_weight: f32,
 ) -> (Vec<[f32; 3]>, Vec<[u32; 3]>) {
+    marching_cubes_with(grid, &[], h, min_weight)
+}
+
+/// [`marching_cubes`] with some blocks replaced: `patched` holds `(block index, its
+/// contents)` to read instead of the grid's (the grid itself is not changed).
+pub fn marching_cubes_with(
+    grid: &SparseGrid,
+    patched: &[(u32, Box<Block>)],
+    h: f64,
+    min_weight: f32,
+) -> (Vec<[f32; 3]>, Vec<[u32; 3]>) {
     let keys = grid.keys();
-    let blocks = grid.blocks();
+    let mut blocks: Vec<&Block> = grid.blocks().iter().map(|b| &**b).collect();
+    for (b, block) in patched {
+        blocks[*b as usize] = block;
+    }
+    let blocks = &blocks;
     let mut order: Vec<u32> = (0..keys.len() as u32).collect();
     order.sort_unstable_by_key(|&b| keys[b as usize]);
     // neighbours (ox + 2 oy + 4 oz) of every block

@@ -193,20 +193,19 @@ impl Fusion {
                 self.d_max.unwrap_or(0.0)
             )));
         }
-        // pinholes (unobserved voxels enclosed by observed ones) are filled in a copy
-        let holes = pinholes::pinholes(&self.grid, min_weight as f32);
-        let filled;
-        let grid = if holes.is_empty() {
-            &self.grid
-        } else {
-            let mut g = self.grid.clone();
-            for &(b, li, v) in &holes {
-                g.blocks_mut()[b as usize][li as usize] = v;
+        // pinholes (unobserved voxels enclosed by observed ones) are filled in copies
+        // of their blocks
+        let mut holes = pinholes::pinholes(&self.grid, min_weight as f32);
+        holes.sort_by_key(|e| e.0);
+        let mut patched: Vec<(u32, Box<sparse_grid::Block>)> = Vec::new();
+        for &(b, li, v) in &holes {
+            if patched.last().is_none_or(|p| p.0 != b) {
+                patched.push((b, self.grid.blocks()[b as usize].clone()));
             }
-            filled = g;
-            &filled
-        };
-        let (v, f) = marching_cubes::marching_cubes(grid, h, min_weight as f32);
+            patched.last_mut().expect("pushed above").1[li as usize] = v;
+        }
+        let (v, f) =
+            marching_cubes::marching_cubes_with(&self.grid, &patched, h, min_weight as f32);
         if f.is_empty() && h > 0.5 * extent {
             return Err(Error::invalid(format!(
                 "no fully observed voxel cube crosses the surface: voxel size {h} exceeds \

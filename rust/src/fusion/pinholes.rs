@@ -17,8 +17,6 @@
 //! so it counts as observed. Whether a voxel is filled depends only on the grid, not on
 //! the order of the search, and the fills are listed in a fixed order.
 
-use std::collections::HashSet;
-
 use rayon::prelude::*;
 
 use super::sparse_grid::{decode_normal, encode_normal, local_index, SparseGrid, Voxel, BLOCK};
@@ -50,6 +48,13 @@ pub fn pinholes(grid: &SparseGrid, min_weight: f32) -> Vec<(u32, u16, Voxel)> {
             let block = &blocks[b];
             let base = super::sparse_grid::key_block(keys[b]).map(|c| c * BLOCK);
             let mut out = Vec::new();
+            // the blocks below this one along x, y and z (for the seed test)
+            let kb = super::sparse_grid::key_block(keys[b]);
+            let below: [Option<u32>; 3] = std::array::from_fn(|a| {
+                let mut nb = kb;
+                nb[a] -= 1;
+                grid.find(super::sparse_grid::block_key(nb))
+            });
             for z in 0..BLOCK {
                 for y in 0..BLOCK {
                     for x in 0..BLOCK {
@@ -69,9 +74,18 @@ pub fn pinholes(grid: &SparseGrid, min_weight: f32) -> Vec<(u32, u16, Voxel)> {
                             }
                         };
                         let c = [base[0] + x, base[1] + y, base[2] + z];
-                        let seed = [0, 2, 4].iter().all(|&k| {
-                            let o = FACES[k];
-                            at([c[0] + o[0], c[1] + o[1], c[2] + o[2]]).is_some_and(observed)
+                        let l = [x, y, z];
+                        let seed = (0..3).all(|a| {
+                            let mut m = l;
+                            let v = if m[a] > 0 {
+                                m[a] -= 1;
+                                Some(&block[local_index(m[0], m[1], m[2])])
+                            } else {
+                                m[a] = BLOCK - 1;
+                                below[a]
+                                    .map(|nb| &blocks[nb as usize][local_index(m[0], m[1], m[2])])
+                            };
+                            v.is_some_and(observed)
                         });
                         if !seed {
                             continue;
@@ -101,36 +115,39 @@ pub fn pinholes(grid: &SparseGrid, min_weight: f32) -> Vec<(u32, u16, Voxel)> {
 /// The face-connected cluster of unobserved voxels around `start`, sorted by (z, y, x),
 /// when it has at most [`MAX_PINHOLE`] voxels, all stored, `start` is its least voxel,
 /// and every face neighbour outside it is stored and observed; else `None`.
+/// (Breadth-first, in a fixed-size buffer: no allocation per search.)
 fn enclosed_cluster<'a>(
     start: [i64; 3],
     at: &impl Fn([i64; 3]) -> Option<&'a Voxel>,
     observed: &impl Fn(&Voxel) -> bool,
 ) -> Option<Vec<[i64; 3]>> {
     let order = |c: &[i64; 3]| (c[2], c[1], c[0]);
-    let mut cluster = vec![start];
-    let mut seen: HashSet<[i64; 3]> = HashSet::from([start]);
-    let mut i = 0;
-    while i < cluster.len() {
+    let mut cluster = [[0i64; 3]; MAX_PINHOLE];
+    cluster[0] = start;
+    let (mut n, mut i) = (1, 0);
+    while i < n {
         let c = cluster[i];
         i += 1;
         for o in FACES {
-            let n = [c[0] + o[0], c[1] + o[1], c[2] + o[2]];
-            match at(n) {
+            let q = [c[0] + o[0], c[1] + o[1], c[2] + o[2]];
+            match at(q) {
                 None => return None, // unstored: open space
                 Some(v) if observed(v) => {}
                 Some(_) => {
-                    if seen.insert(n) {
-                        if cluster.len() == MAX_PINHOLE || order(&n) < order(&start) {
+                    if !cluster[..n].contains(&q) {
+                        if n == MAX_PINHOLE || order(&q) < order(&start) {
                             return None;
                         }
-                        cluster.push(n);
+                        cluster[n] = q;
+                        n += 1;
                     }
                 }
             }
         }
     }
-    cluster.sort_by_key(order);
-    Some(cluster)
+    let mut out = cluster[..n].to_vec();
+    out.sort_by_key(order);
+    Some(out)
 }
 
 /// The state given to pinhole voxel `c` from its observed face neighbours.
