@@ -164,6 +164,29 @@ def test_unobserved_regions_stay_open():
     assert m.vertices[:, 2].min() >= lowest - H, "no surface invented where nothing was seen"
 
 
+def test_pinholes_between_noisy_normal_volumes_are_filled_and_can_be_kept():
+    # perspective views with noise of 1.3 voxels, sampled finer than the voxels (the
+    # setting of the fusion benchmark, smaller): some voxels next to the surface lie in
+    # no patch's normal volume and leave voxel-sized holes unless filled
+    from layeranim_rs.benchmarks.fusion import simulate
+
+    h = 1 / 128
+    vol = la.Fusion(h)
+    for v in simulate(12, 160, 120, 1.0, seed=0):
+        vol.integrate((v["points"], v["faces"]), sigma=0.005)
+    open_ = vol.extract_mesh(fill_pinholes=False)
+    filled = vol.extract_mesh()
+    t_open, t = open_.topology(), filled.topology()
+    assert len(t_open["boundary_loops"]) >= 5
+    assert len(t["boundary_loops"]) <= len(t_open["boundary_loops"]) // 4
+    assert t["components"] == 1 and len(t["non_manifold_edges"]) == 0
+    # the filled surface is where the open one is (only voxel-sized gaps closed)
+    r_open = np.linalg.norm(open_.vertices, axis=1)
+    r = np.linalg.norm(filled.vertices, axis=1)
+    assert abs(r.mean() - r_open.mean()) < 0.01 * h and np.abs(r - 0.5).max() < 3 * h
+    assert 0 < filled.n_faces - open_.n_faces < 0.01 * open_.n_faces
+
+
 def test_pieces_smaller_than_min_piece_faces_are_dropped_and_can_be_kept():
     # a closed sphere, and a stray scrap of 3×3 voxels far from it (as voxel-scale
     # noise leaves): the scrap polygonises to a piece of a few faces

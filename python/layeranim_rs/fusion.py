@@ -73,6 +73,7 @@ def fuse(
     min_weight: float = 0.0,
     min_piece_faces: int = 16,
     callback: Callable[[int, dict[str, Any]], None] | None = None,
+    fill_pinholes: bool = True,
 ) -> TriMesh:
     """Fuse overlapping patches into one mesh in one call.
 
@@ -80,7 +81,8 @@ def fuse(
     (mesh files, folders of patches, ``.conf`` scan sets). Patch normals must face the
     sensor (outward). ``sigma`` is the measurement error of every patch (weight
     ``1/σ²``; sets ``d_max = max(4·voxel_size, 3σ)`` unless ``d_max`` is given).
-    ``min_weight`` and ``min_piece_faces`` are passed to ``Fusion.extract_mesh``.
+    ``min_weight``, ``min_piece_faces`` and ``fill_pinholes`` are passed to
+    ``Fusion.extract_mesh``.
     ``callback(i, report)`` is called after each patch.
     """
     vol = Fusion(voxel_size, d_max=d_max, normal_agreement=normal_agreement)
@@ -101,7 +103,9 @@ def fuse(
             callback(i, rep)
     if n == 0:
         raise ValueError("fuse: no patches were given")
-    return vol.extract_mesh(min_weight=min_weight, min_piece_faces=min_piece_faces)
+    return vol.extract_mesh(
+        min_weight=min_weight, min_piece_faces=min_piece_faces, fill_pinholes=fill_pinholes
+    )
 
 
 def _as_patch(p: Any) -> Patch:

@@ -90,10 +90,10 @@ fn main() {
     }
     let ti = t0.elapsed().as_secs_f64();
     let t1 = Instant::now();
-    let all = vol.extract_mesh(0.0, 0).unwrap();
+    let all = vol.extract_mesh(0.0, 0, true).unwrap();
     let te = t1.elapsed().as_secs_f64();
     let t1 = Instant::now();
-    let mesh = vol.extract_mesh(0.0, 16).unwrap();
+    let mesh = vol.extract_mesh(0.0, 16, true).unwrap();
     let tf = t1.elapsed().as_secs_f64();
     let st = vol.stats();
     let rms = (mesh

@@ -82,7 +82,7 @@ fn fused_simulated_scan_of_a_torus_is_within_two_sigma() {
         patches += 1;
     }
     assert!(patches >= 24, "{patches} patches");
-    let fused = fusion.extract_mesh(0.0, 16).unwrap();
+    let fused = fusion.extract_mesh(0.0, 16, true).unwrap();
     let tree = AabbTree::build(mesh.vertices(), mesh.faces()).unwrap();
     let d2: Vec<f64> = fused
         .vertices()

@@ -57,6 +57,14 @@ def register(sub: Any) -> None:
         metavar="N",
         help="drop pieces of fewer than N faces, voxel-scale noise (default 16; 0 keeps all)",
     )
+    p.add_argument(
+        "--no-fill-pinholes",
+        dest="fill_pinholes",
+        action="store_false",
+        help="leave voxel-sized gaps between the normal volumes of noisy patches open "
+        "(by default clusters of up to 6 unobserved voxels enclosed by observed ones are "
+        "filled from their neighbours; open space at the rim of the scans never is)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(run=run)
 
@@ -79,7 +87,11 @@ def run(args: argparse.Namespace) -> int:
             tris += mesh.n_faces
             bar.update()
     t1 = time.perf_counter()
-    out = vol.extract_mesh(min_weight=args.min_weight, min_piece_faces=args.min_piece_faces)
+    out = vol.extract_mesh(
+        min_weight=args.min_weight,
+        min_piece_faces=args.min_piece_faces,
+        fill_pinholes=args.fill_pinholes,
+    )
     t2 = time.perf_counter()
     save_mesh(out, args.output)
     s = vol.stats()

@@ -154,12 +154,18 @@ impl Fusion {
     }
 
     /// Polygonise the fused surface (SPEC §3 step 4): cubes whose eight corners all
-    /// have weight > `min_weight`, after filling pinholes (see [`pinholes`]). Pieces (face-connected components) of fewer than
+    /// have weight > `min_weight`, after filling pinholes when `fill_pinholes` (see
+    /// [`pinholes`]; beyond the paper). Pieces (face-connected components) of fewer than
     /// `min_piece_faces` faces are dropped unless every piece is that small: a lone
     /// voxel whose fused sign disagrees with all its neighbours — noise at the voxel
     /// scale — polygonises to a closed 8-face piece that no surface can be. Errors
     /// explain why no surface came out.
-    pub fn extract_mesh(&self, min_weight: f64, min_piece_faces: usize) -> Result<TriMesh> {
+    pub fn extract_mesh(
+        &self,
+        min_weight: f64,
+        min_piece_faces: usize,
+        fill_pinholes: bool,
+    ) -> Result<TriMesh> {
         if !(min_weight >= 0.0 && min_weight.is_finite()) {
             return Err(Error::invalid(format!(
                 "min_weight must be a number ≥ 0, got {min_weight}"
@@ -195,7 +201,11 @@ impl Fusion {
         }
         // pinholes (unobserved voxels enclosed by observed ones) are filled in copies
         // of their blocks
-        let mut holes = pinholes::pinholes(&self.grid, min_weight as f32);
+        let mut holes = if fill_pinholes {
+            pinholes::pinholes(&self.grid, min_weight as f32)
+        } else {
+            Vec::new()
+        };
         holes.sort_by_key(|e| e.0);
         let mut patched: Vec<(u32, Box<sparse_grid::Block>)> = Vec::new();
         for &(b, li, v) in &holes {
@@ -333,7 +343,7 @@ mod tests {
             let (v, fc) = sphere_view(d, 48, 0.005);
             f.integrate(&v, &fc, None, None).unwrap();
         }
-        f.extract_mesh(0.0, 0).unwrap()
+        f.extract_mesh(0.0, 0, true).unwrap()
     }
 
     #[test]
@@ -377,7 +387,7 @@ mod tests {
         let mut f = Fusion::new(0.05, None, 0.5).unwrap();
         let (v, fc) = sphere_view([0.0, 0.0, 1.0], 48, 0.0);
         f.integrate(&v, &fc, None, None).unwrap();
-        let m = f.extract_mesh(0.0, 0).unwrap();
+        let m = f.extract_mesh(0.0, 0, true).unwrap();
         let t = Topology::new(m.n_vertices(), m.faces());
         assert_eq!(t.boundary_loops.len(), 1);
         assert!(
@@ -387,7 +397,7 @@ mod tests {
 
         let mut f = Fusion::new(10.0, None, 0.5).unwrap();
         f.integrate(&v, &fc, None, None).unwrap();
-        let e = f.extract_mesh(0.0, 0).unwrap_err().to_string();
+        let e = f.extract_mesh(0.0, 0, true).unwrap_err().to_string();
         assert!(e.contains("exceeds the data's extent"), "{e}");
         assert!(Fusion::new(-1.0, None, 0.5).is_err());
         assert!(Fusion::new(1.0, None, 2.0).is_err());

@@ -115,20 +115,24 @@ impl PyFusion {
         Ok(d)
     }
 
-    /// extract_mesh(min_weight=0.0, min_piece_faces=16) -> TriMesh: sparse Marching
-    /// Cubes of the fused zero level over cubes whose 8 corners all have weight >
-    /// min_weight; pieces of fewer than min_piece_faces faces (voxel-scale noise) are
-    /// dropped unless every piece is that small (0 keeps all).
-    #[pyo3(signature = (min_weight=0.0, min_piece_faces=16))]
+    /// extract_mesh(min_weight=0.0, min_piece_faces=16, fill_pinholes=True) -> TriMesh:
+    /// sparse Marching Cubes of the fused zero level over cubes whose 8 corners all
+    /// have weight > min_weight; with fill_pinholes, clusters of at most 6 unobserved
+    /// voxels enclosed by observed ones first take their neighbours' mean (gaps between
+    /// the normal volumes of noisy patches, not unseen space); pieces of fewer than
+    /// min_piece_faces faces (voxel-scale noise) are dropped unless every piece is that
+    /// small (0 keeps all).
+    #[pyo3(signature = (min_weight=0.0, min_piece_faces=16, fill_pinholes=true))]
     fn extract_mesh(
         &self,
         py: Python<'_>,
         min_weight: f64,
         min_piece_faces: usize,
+        fill_pinholes: bool,
     ) -> PyResult<PyTriMesh> {
         let inner = &self.inner;
         Ok(PyTriMesh::wrap(run(py, || {
-            inner.extract_mesh(min_weight, min_piece_faces)
+            inner.extract_mesh(min_weight, min_piece_faces, fill_pinholes)
         })?))
     }
 
