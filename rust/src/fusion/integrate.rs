@@ -9,9 +9,9 @@
 //!    multiplied by a taper that falls linearly from 1 to 0 over `taper` (a few voxel
 //!    lengths) of edge-path distance towards the patch's boundary edges.
 //! 2. Each triangle's normal volume `NV(T)` (`|d| ≤ d_max`) lies in the bounding box
-//!    of its six offset corners `V_k ± d_max N_k`; the triangle is binned to every
-//!    8³ block that box touches.
-//! 3. Parallel over blocks (each block is written by one task only): the block's
+//!    of its six offset corners `V_k ± d_max N_k`; the triangle is binned (counting
+//!    sort) to every region of 16³ voxels (2×2×2 blocks) that box touches.
+//! 3. Parallel over regions (each block is written by one task only): the region's
 //!    triangles are visited in ascending order; the voxel centres in a conservative
 //!    prism around `NV(T)` (see [`Prep`]) are mapped by §2.1 — first those inside
 //!    the triangle seen along its prism axis, then, deferred, those in the margins,
@@ -30,8 +30,7 @@ use std::cmp::Ordering;
 use rayon::prelude::*;
 
 use super::sparse_grid::{
-    block_key, check_range, decode_normal, encode_normal, local_index, SparseGrid, Voxel, BLOCK,
-    BLOCK_VOXELS,
+    block_key, check_range, decode_normal, encode_normal, SparseGrid, Voxel, BLOCK, BLOCK_VOXELS,
 };
 use crate::error::{Error, Result};
 use crate::geometry::normal_volume::NvTriangle;
@@ -219,8 +218,15 @@ impl Rows {
     }
 }
 
-/// Per task: the block's candidates (local voxel index, candidate), visits, solves.
-type TaskOut = (Vec<(u16, Cand)>, usize, usize);
+/// Tasks work on regions of `REGION³` voxels (2×2×2 blocks): fewer triangles are cut
+/// by region boundaries than by block boundaries, so fewer are set up twice.
+const REGION: i64 = 2 * BLOCK;
+const REGION_SHIFT: u32 = 4;
+const REGION_VOXELS: usize = (REGION * REGION * REGION) as usize;
+
+/// Per task: the candidates of the region's blocks that received any — `(block key,
+/// [(local voxel index in the block, candidate)])` in key order — visits, solves.
+type TaskOut = (Vec<(u64, Vec<(u16, Cand)>)>, usize, usize);
 
 #[derive(Clone, Copy)]
 struct Cand {
@@ -408,7 +414,7 @@ pub fn integrate_patch_with(
     let cands: Vec<TaskOut> = tasks
         .par_iter()
         .map_init(
-            || (vec![None; BLOCK_VOXELS], Vec::new()),
+            || (vec![None; REGION_VOXELS], Vec::new()),
             |(best, deferred): &mut (Vec<Option<Cand>>, Vec<(u32, u16)>), &(key, s, e)| {
                 block_candidates(key, &tri_of[s..e], preps, h, dmax, best, deferred)
             },
@@ -416,17 +422,19 @@ pub fn integrate_patch_with(
         .collect();
     report.visits = cands.iter().map(|c| c.1).sum();
     report.solves = cands.iter().map(|c| c.2).sum();
-    report.candidates = cands.iter().map(|c| c.0.len()).sum();
-    // blocks that received a candidate, inserted in key order
-    let block_of: Vec<(usize, u32)> = (0..tasks.len())
-        .filter(|&ti| !cands[ti].0.is_empty())
-        .map(|ti| (ti, grid.get_or_insert(tasks[ti].0)))
-        .collect();
-    report.new_blocks = grid.len() - before;
-    let mut task_of_block = vec![u32::MAX; grid.len()];
-    for &(ti, b) in &block_of {
-        task_of_block[b as usize] = ti as u32;
+    report.candidates = cands.iter().flat_map(|c| &c.0).map(|b| b.1.len()).sum();
+    // blocks that received a candidate, inserted in task order, then key order
+    let mut list_of_block = vec![(u32::MAX, 0u8); grid.len()];
+    for (ti, c) in cands.iter().enumerate() {
+        for (si, (key, _)) in c.0.iter().enumerate() {
+            let b = grid.get_or_insert(*key) as usize;
+            if b >= list_of_block.len() {
+                list_of_block.resize(b + 1, (u32::MAX, 0));
+            }
+            list_of_block[b] = (ti as u32, si as u8);
+        }
     }
+    report.new_blocks = grid.len() - before;
 
     // 4. fuse candidates into the voxels, parallel over blocks
     let cos_max = params.cos_max;
@@ -434,11 +442,11 @@ pub fn integrate_patch_with(
         .par_iter_mut()
         .enumerate()
         .for_each(|(bi, block)| {
-            let ci = task_of_block[bi];
-            if ci == u32::MAX {
+            let (ti, si) = list_of_block[bi];
+            if ti == u32::MAX {
                 return;
             }
-            for &(li, c) in &cands[ci as usize].0 {
+            for &(li, c) in &cands[ti as usize].0[si as usize].1 {
                 fuse_voxel(&mut block[li as usize], c, dmax, cos_max);
             }
         });
@@ -604,8 +612,8 @@ fn block_candidates(
     best: &mut [Option<Cand>],
     deferred: &mut Vec<(u32, u16)>,
 ) -> TaskOut {
-    let b = super::sparse_grid::key_block(key);
-    let base = [b[0] * BLOCK, b[1] * BLOCK, b[2] * BLOCK];
+    let r = super::sparse_grid::key_block(key);
+    let base = [r[0] * REGION, r[1] * REGION, r[2] * REGION];
     let (mut visits, mut solves) = (0usize, 0usize);
     // Two phases: first every triangle maps the voxels that lie inside its
     // prism seen along its axis (that root is usually the nearest and makes the
@@ -613,8 +621,8 @@ fn block_candidates(
     // mapped after.
     let solve = |t: usize, li: usize, best: &mut [Option<Cand>], solves: &mut usize| {
         let p = preps[t].as_ref().expect("binned triangles exist");
-        let x = [li % 8, (li / 8) % 8, li / 64];
-        let c = [0, 1, 2].map(|a| base[a] + x[a] as i64);
+        let x = region_coords(li);
+        let c = [0, 1, 2].map(|a| base[a] + x[a]);
         let q = DVec3::new(c[0] as f64, c[1] as f64, c[2] as f64) * h;
         let r = q - p.nv.va;
         let bound = match best[li] {
@@ -660,7 +668,7 @@ fn block_candidates(
     for &t in tris {
         let p = preps[t as usize].as_ref().expect("binned triangles exist");
         let lo = [0, 1, 2].map(|a| p.lo[a].max(base[a]));
-        let hi = [0, 1, 2].map(|a| p.hi[a].min(base[a] + BLOCK - 1));
+        let hi = [0, 1, 2].map(|a| p.hi[a].min(base[a] + REGION - 1));
         let rows = &p.rows;
         let [i, j, k] = rows.ijk;
         let nf = rows.nf as usize;
@@ -719,7 +727,7 @@ fn block_candidates(
                 x[j] = xj - base[j];
                 for xk in kl..=kh {
                     x[k] = xk - base[k];
-                    let li = local_index(x[0], x[1], x[2]);
+                    let li = region_index(x[0], x[1], x[2]);
                     let xkf = xk as f64;
                     if xkf >= a0 && xkf <= b0 {
                         solve(t as usize, li, best, &mut solves);
@@ -733,18 +741,52 @@ fn block_candidates(
     for &(t, li) in deferred.iter() {
         solve(t as usize, li as usize, best, &mut solves);
     }
-    let list: Vec<(u16, Cand)> = best
-        .iter()
-        .enumerate()
-        .filter_map(|(li, c)| c.filter(|c| c.w > 0.0).map(|c| (li as u16, c)))
-        .collect();
-    best.fill(None);
+    // the region's blocks in key order (x, then y, then z)
+    let mut list = Vec::new();
+    for o in 0..8i64 {
+        let ob = [o >> 2, (o >> 1) & 1, o & 1];
+        let mut cands = Vec::new();
+        for li in 0..BLOCK_VOXELS {
+            let x = [
+                li as i64 % BLOCK,
+                (li as i64 / BLOCK) % BLOCK,
+                li as i64 / 64,
+            ];
+            let ri = region_index(
+                x[0] + ob[0] * BLOCK,
+                x[1] + ob[1] * BLOCK,
+                x[2] + ob[2] * BLOCK,
+            );
+            if let Some(c) = best[ri].take() {
+                if c.w > 0.0 {
+                    cands.push((li as u16, c));
+                }
+            }
+        }
+        if !cands.is_empty() {
+            let k = block_key([0, 1, 2].map(|a| 2 * r[a] + ob[a]));
+            list.push((k, cands));
+        }
+    }
     deferred.clear();
 
     (list, visits, solves)
 }
 
-/// The blocks each prepared triangle's box touches: the tasks `(block key, start,
+/// Index of voxel `(x, y, z)` (each in `0..REGION`) in its region.
+#[inline]
+fn region_index(x: i64, y: i64, z: i64) -> usize {
+    (x + REGION * (y + REGION * z)) as usize
+}
+
+/// Inverse of [`region_index`].
+#[inline]
+fn region_coords(i: usize) -> [i64; 3] {
+    let i = i as i64;
+    [i % REGION, (i / REGION) % REGION, i / (REGION * REGION)]
+}
+
+/// The regions each prepared triangle's box touches: the tasks `(block key, start,
 /// end)` ascending by key, and the triangles of task `i` in `tri_of[start..end]`,
 /// ascending. `glo`/`ghi`: the voxel range of all boxes. A counting sort over the
 /// patch's block range when that is not much larger than the triangle count (the
@@ -754,7 +796,10 @@ fn bin_to_blocks(
     glo: [i64; 3],
     ghi: [i64; 3],
 ) -> (Vec<(u64, usize, usize)>, Vec<u32>) {
-    let (blo, bhi) = (glo.map(|x| x >> 3), ghi.map(|x| x >> 3));
+    let (blo, bhi) = (
+        glo.map(|x| x >> REGION_SHIFT),
+        ghi.map(|x| x >> REGION_SHIFT),
+    );
     let dim = [0, 1, 2].map(|a| (bhi[a] - blo[a] + 1) as u64);
     let cells = dim[0].saturating_mul(dim[1]).saturating_mul(dim[2]);
     if cells <= (8 * boxes.len() as u64).max(1 << 16) {
@@ -768,7 +813,7 @@ fn bin_to_blocks(
 fn block_range(b: &VoxelBox) -> Option<([i64; 3], [i64; 3])> {
     match b {
         Some([lo, hi]) if lo.iter().zip(hi).all(|(l, h)| l <= h) => {
-            Some((lo.map(|x| x >> 3), hi.map(|x| x >> 3)))
+            Some((lo.map(|x| x >> REGION_SHIFT), hi.map(|x| x >> REGION_SHIFT)))
         }
         _ => None,
     }
