@@ -743,8 +743,9 @@ fn block_candidates(
     }
     // the region's blocks in key order (x, then y, then z)
     let mut list = Vec::new();
-    for o in 0..8i64 {
-        let ob = [o >> 2, (o >> 1) & 1, o & 1];
+    const PER: i64 = REGION / BLOCK;
+    for o in 0..PER * PER * PER {
+        let ob = [o / (PER * PER), (o / PER) % PER, o % PER];
         let mut cands = Vec::new();
         for li in 0..BLOCK_VOXELS {
             let x = [
@@ -764,7 +765,7 @@ fn block_candidates(
             }
         }
         if !cands.is_empty() {
-            let k = block_key([0, 1, 2].map(|a| 2 * r[a] + ob[a]));
+            let k = block_key([0, 1, 2].map(|a| PER * r[a] + ob[a]));
             list.push((k, cands));
         }
     }
