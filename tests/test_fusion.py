@@ -407,6 +407,11 @@ def test_cli_fuse_folder_and_decimate(tmp_path, capsys):
     assert "B/voxel" in text and "watertight: yes" in text
     m = la.load_mesh(out)
     assert m.topology()["watertight"]
+    # SPEC §3 step 4 to the letter: no pinhole filling (these views have none to fill)
+    strict = tmp_path / "strict.obj"
+    args = ["fuse", str(folder), "-o", str(strict), "--voxel-size", "0.08", "--quiet"]
+    assert main([*args, "--no-fill-pinholes"]) == 0
+    assert la.load_mesh(strict).n_faces == m.n_faces
     small = tmp_path / "small.obj"
     assert main(["decimate", str(out), "-o", str(small), "--faces", "200"]) == 0
     assert la.load_mesh(small).n_faces <= 200
