@@ -242,6 +242,28 @@ def test_makehuman_walk_keeps_edges_under_2x(shared_data: Path):
     assert worst < 1.8, worst
 
 
+@pytest.mark.slow
+def test_makehuman_toe_bends_keep_the_foot_hub_together(shared_data: Path):
+    # CMU 05_06 bends the toes hard: at the foot's hub of five toe branches the shin's
+    # term blended into a foot vertex follows the blend's own weights of the branches
+    # (measured 5.23x; 7.94x with the plane-distance branch weights there, LBS ~13x)
+    need(shared_data / "mocap_bvh" / "cmu" / "05_06.bvh")
+    from layeranim_rs.motion import load_motion
+    from layeranim_rs.retarget import retarget
+
+    body, skel, _joints, _weights, b = _makehuman(shared_data)
+    motion = retarget(load_motion(shared_data / "mocap_bvh" / "cmu" / "05_06.bvh"), skel)
+    e = dq.edges(body)
+    rest = body.vertices.astype(np.float64)
+    out = np.empty((body.n_vertices, 3), dtype=np.float32)
+    worst = 1.0
+    for f in range(motion.frames):
+        b.deform_into(motion.pose(f), out)
+        assert np.isfinite(out).all(), f"NaN at frame {f}"
+        worst = max(worst, dq.edge_stretch(rest, out.astype(np.float64), e))
+    assert worst < 6.0, worst
+
+
 def _random_pose(skel, rng: np.random.Generator, max_deg: float) -> Pose:
     """Every non-root joint turned by up to ``max_deg`` about a random axis."""
     rots = np.asarray(Pose.rest(skel).rotations, dtype=np.float64).copy()

@@ -622,7 +622,12 @@ impl SkeletonBinding {
                     .iter()
                     .map(|&kd| frames[kd].side(p.to_array()))
                     .collect();
-                let weights = branch_weights(&sides);
+                let weights = if k != ch.seg && dist.len() > 1 {
+                    hub_branch_weights(&mix, k, &dist, &segments, planes.keys(), skeleton)
+                        .unwrap_or_else(|| branch_weights(&sides))
+                } else {
+                    branch_weights(&sides)
+                };
                 for (g, &kd) in dist.iter().enumerate() {
                     let (mut t, oblique) =
                         map_term(p, &frames[seg.prox], &frames[kd], seg.s, seg.len);
@@ -868,6 +873,39 @@ fn branch_weights(sides: &[f64]) -> Vec<f64> {
     }
 }
 
+/// Branch weights of a segment `k` blended in by the seam blend whose distal joint is a
+/// hub: the blend's weights of the segments in each branch (the child segment starting
+/// at distal frame `g` and everything below it), normalised; `None` when no branch of
+/// the hub is in the mixture.
+fn hub_branch_weights(
+    mix: &[(usize, f64)],
+    k: usize,
+    dist: &[usize],
+    segments: &[Segment],
+    keys: &[crate::skeleton::FrameKey],
+    skeleton: &Skeleton,
+) -> Option<Vec<f64>> {
+    let mut w = vec![0.0; dist.len()];
+    for &(l, wl) in mix {
+        if l == k {
+            continue;
+        }
+        let mut j = segments[l].child;
+        loop {
+            if let Some(g) = dist.iter().position(|&kd| keys[kd].child == Some(j)) {
+                w[g] += wl;
+                break;
+            }
+            match skeleton.parent(j) {
+                Some(q) if q != segments[k].child => j = q,
+                _ => break,
+            }
+        }
+    }
+    let sum: f64 = w.iter().sum();
+    (sum > 0.0).then(|| w.iter().map(|x| x / sum).collect())
+}
+
 /// The mapping of `p` between the proximal frame `fi` and distal frame `fj` of a
 /// segment with unit direction `s` and length `len`. Returns the term (pair, weight and
 /// `d0` left for the caller) and whether the oblique fallback was used.
@@ -943,6 +981,74 @@ mod tests {
             None,
         )
         .unwrap()
+    }
+
+    #[test]
+    fn a_hub_blended_in_by_the_seam_blend_follows_the_blend_of_its_branches() {
+        // root(0) → hub(1) → {l(2) → l2(4), r(3)}: the hub's parent segment blended into a
+        // vertex whose mixture holds the left branch (its child segment and the one below)
+        // and the right one takes its branch weights from that mixture, not from the
+        // distances to the planes
+        let s = Skeleton::new(
+            vec![
+                "root".into(),
+                "hub".into(),
+                "l".into(),
+                "r".into(),
+                "l2".into(),
+            ],
+            vec![None, Some(0), Some(1), Some(1), Some(2)],
+            vec![
+                [0.0; 3],
+                [0.0, 1.0, 0.0],
+                [-0.6, 0.8, 0.0],
+                [0.6, 0.8, 0.0],
+                [0.0, 1.0, 0.0],
+            ],
+            None,
+        )
+        .unwrap();
+        let planes = JointPlanes::new(&s);
+        let seg = |parent: usize, child: usize| Segment {
+            child,
+            parent,
+            prox: 0,
+            dist: planes.frames_of(child),
+            a: DVec3::ZERO,
+            b: DVec3::Y,
+            s: DVec3::Y,
+            len: 1.0,
+            depth: 0,
+        };
+        let segments = [seg(0, 1), seg(1, 2), seg(1, 3), seg(2, 4)];
+        let dist: Vec<usize> = segments[0].dist.clone().collect();
+        assert_eq!(dist.len(), 2);
+        let branch = |c: usize| {
+            dist.iter()
+                .position(|&kd| planes.keys()[kd].child == Some(c))
+                .unwrap()
+        };
+        let (l, r) = (branch(2), branch(3));
+        let mix = [(3, 0.4), (0, 0.3), (1, 0.1), (2, 0.2)];
+        let w = hub_branch_weights(&mix, 0, &dist, &segments, planes.keys(), &s).unwrap();
+        // left: segments 1 → 2 and 2 → 4 (0.1 + 0.4); right: 1 → 3 (0.2); the hub's own
+        // parent segment does not count
+        assert!(
+            (w[l] - 5.0 / 7.0).abs() < 1e-12 && (w[r] - 2.0 / 7.0).abs() < 1e-12,
+            "{w:?}"
+        );
+        let w = hub_branch_weights(
+            &[(0, 0.5), (3, 0.5)],
+            0,
+            &dist,
+            &segments,
+            planes.keys(),
+            &s,
+        )
+        .unwrap();
+        assert!((w[l] - 1.0).abs() < 1e-12 && w[r] == 0.0, "{w:?}");
+        // no branch of the hub in the mixture: the caller keeps the plane weights
+        assert!(hub_branch_weights(&[(0, 1.0)], 0, &dist, &segments, planes.keys(), &s).is_none());
     }
 
     #[test]
