@@ -58,7 +58,12 @@
 //! neck and clavicles): one term per distal plane, blended with fixed weights
 //! `w_g ∝ Π_{h≠g} side_h²` from the rest signed distances to those planes — a vertex on
 //! plane `g` has `w_g = 1`, so it lands where the vertex of the next segment lands, and
-//! the weights vary continuously in between.
+//! the weights vary continuously in between. A hub's parent segment that the seam blend
+//! brings into a vertex of another segment takes its branch weights from the blend
+//! instead ([`hub_branch_weights`]): on CMU 05_06 the plane-distance weights switched
+//! between the toe branches of two neighbouring foot vertices (whose five shin terms
+//! land up to ≈ 10 cm apart with the foot bent hard) and tore an edge 7.9×; with the
+//! blend's branch weights the clip's worst edge is 5.2×.
 
 use rayon::prelude::*;
 
