@@ -156,8 +156,6 @@ struct Prep {
     /// how far the edge constraints reach out beyond the triangle seen along `u`
     reach: f64,
     w: [f64; 3],
-    lo: [i64; 3],
-    hi: [i64; 3],
 }
 
 /// A prism as linear constraints over voxel indices `x` (centres `x·h`), iterated in
@@ -387,9 +385,9 @@ pub fn integrate_patch_with(
             .zip(boxes.par_iter_mut())
             .with_min_len(1024)
             .map(|(f, b)| {
-                let p = prepare(f, vs, &normals, &vw, h, dmax);
-                *b = p.as_ref().map(|p| [p.lo, p.hi]);
-                p
+                let (p, voxel_box) = prepare(f, vs, &normals, &vw, h, dmax)?;
+                *b = Some(voxel_box);
+                Some(p)
             }),
     );
     let (preps, boxes): (&[Option<Prep>], &[VoxelBox]) = (preps, boxes);
@@ -406,8 +404,8 @@ pub fn integrate_patch_with(
     }
     check_range(glo, ghi, h)?;
 
-    // 2. bin triangles to blocks; 3. one task per block, in key order
-    let (tasks, tri_of) = bin_to_blocks(boxes, glo, ghi);
+    // 2. bin triangles to regions; 3. one task per region, in key order
+    let (tasks, tri_of) = bin_to_regions(boxes, glo, ghi);
     let before = grid.len();
     // A block is kept only if some voxel of it receives a candidate; allocate
     // lazily: first compute candidates per task, then insert and merge.
@@ -416,7 +414,7 @@ pub fn integrate_patch_with(
         .map_init(
             || (vec![None; REGION_VOXELS], Vec::new()),
             |(best, deferred): &mut (Vec<Option<Cand>>, Vec<(u32, u16)>), &(key, s, e)| {
-                block_candidates(key, &tri_of[s..e], preps, h, dmax, best, deferred)
+                region_candidates(key, &tri_of[s..e], preps, boxes, h, dmax, best, deferred)
             },
         )
         .collect();
@@ -424,17 +422,17 @@ pub fn integrate_patch_with(
     report.solves = cands.iter().map(|c| c.2).sum();
     report.candidates = cands.iter().flat_map(|c| &c.0).map(|b| b.1.len()).sum();
     // blocks that received a candidate, inserted in task order, then key order
-    let mut list_of_block = vec![(u32::MAX, 0u8); grid.len()];
+    let mut inserted = Vec::new();
     for (ti, c) in cands.iter().enumerate() {
         for (si, (key, _)) in c.0.iter().enumerate() {
-            let b = grid.get_or_insert(*key) as usize;
-            if b >= list_of_block.len() {
-                list_of_block.resize(b + 1, (u32::MAX, 0));
-            }
-            list_of_block[b] = (ti as u32, si as u8);
+            inserted.push((grid.get_or_insert(*key), ti as u32, si as u8));
         }
     }
     report.new_blocks = grid.len() - before;
+    let mut list_of_block = vec![(u32::MAX, 0u8); grid.len()];
+    for (b, ti, si) in inserted {
+        list_of_block[b as usize] = (ti, si);
+    }
 
     // 4. fuse candidates into the voxels, parallel over blocks
     let cos_max = params.cos_max;
@@ -453,8 +451,9 @@ pub fn integrate_patch_with(
     Ok(report)
 }
 
-/// Prepare face `f` for the voxel loop (`None`: skipped — a short normal, no weight,
-/// or degenerate). `normals`, `vw`: the patch's smoothed vertex normals and weights.
+/// Prepare face `f` for the voxel loop, with its voxel box `[lo, hi]` (`None`:
+/// skipped — a short normal, no weight, or degenerate). `normals`, `vw`: the patch's
+/// smoothed vertex normals and weights.
 fn prepare(
     f: &[u32; 3],
     vs: &[[f32; 3]],
@@ -462,7 +461,7 @@ fn prepare(
     vw: &[f64],
     h: f64,
     dmax: f64,
-) -> Option<Prep> {
+) -> Option<(Prep, [[i64; 3]; 2])> {
     let p = [
         dv(vs[f[0] as usize]),
         dv(vs[f[1] as usize]),
@@ -583,7 +582,7 @@ fn prepare(
             nc += 1;
         }
     }
-    Some(Prep {
+    let prep = Prep {
         nv,
         unit_n,
         g: [nv.e2.cross(nv.n0) / l2, nv.n0.cross(nv.e1) / l2],
@@ -595,18 +594,20 @@ fn prepare(
         rows: Rows::new(ijk, nv.va, h, &cons[..nc]),
         reach,
         w,
-        lo,
-        hi,
-    })
+    };
+    Some((prep, [lo, hi]))
 }
 
-/// One block's candidates (SPEC §3 step 1, §2.1): its triangles `tris` (ascending) map
+/// One region's candidates (SPEC §3 step 1, §2.1): its triangles `tris` (ascending) map
 /// the voxel centres in their prisms; each voxel keeps the candidate of smallest `|d|`.
-/// `best` (all `None`, 512) and `deferred` (empty) are the worker's buffers, left so.
-fn block_candidates(
+/// `best` (all `None`, `REGION_VOXELS`) and `deferred` (empty) are the worker's
+/// buffers, left so.
+#[allow(clippy::too_many_arguments)]
+fn region_candidates(
     key: u64,
     tris: &[u32],
     preps: &[Option<Prep>],
+    boxes: &[VoxelBox],
     h: f64,
     dmax: f64,
     best: &mut [Option<Cand>],
@@ -667,8 +668,9 @@ fn block_candidates(
     };
     for &t in tris {
         let p = preps[t as usize].as_ref().expect("binned triangles exist");
-        let lo = [0, 1, 2].map(|a| p.lo[a].max(base[a]));
-        let hi = [0, 1, 2].map(|a| p.hi[a].min(base[a] + REGION - 1));
+        let [tlo, thi] = boxes[t as usize].expect("binned triangles exist");
+        let lo = [0, 1, 2].map(|a| tlo[a].max(base[a]));
+        let hi = [0, 1, 2].map(|a| thi[a].min(base[a] + REGION - 1));
         let rows = &p.rows;
         let [i, j, k] = rows.ijk;
         let nf = rows.nf as usize;
@@ -787,12 +789,13 @@ fn region_coords(i: usize) -> [i64; 3] {
     [i % REGION, (i / REGION) % REGION, i / (REGION * REGION)]
 }
 
-/// The regions each prepared triangle's box touches: the tasks `(block key, start,
-/// end)` ascending by key, and the triangles of task `i` in `tri_of[start..end]`,
-/// ascending. `glo`/`ghi`: the voxel range of all boxes. A counting sort over the
-/// patch's block range when that is not much larger than the triangle count (the
-/// usual case), else a sort of `(key, triangle)` pairs; both give the same lists.
-fn bin_to_blocks(
+/// The regions each prepared triangle's box touches: the tasks `(region key, start,
+/// end)` ascending by key (regions are keyed like blocks, by [`block_key`] of their
+/// coordinates), and the triangles of task `i` in `tri_of[start..end]`, ascending.
+/// `glo`/`ghi`: the voxel range of all boxes. A counting sort over the patch's region
+/// range when that is not much larger than the triangle count (the usual case), else
+/// a sort of `(key, triangle)` pairs; both give the same lists.
+fn bin_to_regions(
     boxes: &[VoxelBox],
     glo: [i64; 3],
     ghi: [i64; 3],
@@ -810,8 +813,8 @@ fn bin_to_blocks(
     }
 }
 
-/// The block range of a triangle's voxel box (`None` when it is empty or skipped).
-fn block_range(b: &VoxelBox) -> Option<([i64; 3], [i64; 3])> {
+/// The region range of a triangle's voxel box (`None` when it is empty or skipped).
+fn region_range(b: &VoxelBox) -> Option<([i64; 3], [i64; 3])> {
     match b {
         Some([lo, hi]) if lo.iter().zip(hi).all(|(l, h)| l <= h) => {
             Some((lo.map(|x| x >> REGION_SHIFT), hi.map(|x| x >> REGION_SHIFT)))
@@ -820,7 +823,7 @@ fn block_range(b: &VoxelBox) -> Option<([i64; 3], [i64; 3])> {
     }
 }
 
-/// [`bin_to_blocks`] by a counting sort over the `dim` blocks from `blo`.
+/// [`bin_to_regions`] by a counting sort over the `dim` regions from `blo`.
 fn bin_counting(
     boxes: &[VoxelBox],
     blo: [i64; 3],
@@ -857,7 +860,7 @@ fn bin_counting(
     (tasks, tri_of)
 }
 
-/// `f(cell, triangle)` for every block cell of every triangle's box, in triangle order.
+/// `f(cell, triangle)` for every region cell of every triangle's box, in triangle order.
 #[inline]
 fn for_each_cell(
     boxes: &[VoxelBox],
@@ -865,7 +868,7 @@ fn for_each_cell(
     mut f: impl FnMut(usize, u32),
 ) {
     for (t, b) in boxes.iter().enumerate() {
-        if let Some((bl, bh)) = block_range(b) {
+        if let Some((bl, bh)) = region_range(b) {
             for bx in bl[0]..=bh[0] {
                 for by in bl[1]..=bh[1] {
                     for bz in bl[2]..=bh[2] {
@@ -877,15 +880,14 @@ fn for_each_cell(
     }
 }
 
-/// [`bin_to_blocks`] by sorting `(block key, triangle)` pairs.
+/// [`bin_to_regions`] by sorting `(region key, triangle)` pairs.
 fn bin_sorted(boxes: &[VoxelBox]) -> (Vec<(u64, usize, usize)>, Vec<u32>) {
-    let range = block_range;
     let mut pairs: Vec<(u64, u32)> = boxes
         .par_iter()
         .enumerate()
         .with_min_len(1024)
         .flat_map_iter(|(t, p)| {
-            let (bl, bh) = range(p).unwrap_or(([0; 3], [-1; 3]));
+            let (bl, bh) = region_range(p).unwrap_or(([0; 3], [-1; 3]));
             (bl[2]..=bh[2]).flat_map(move |bz| {
                 (bl[1]..=bh[1]).flat_map(move |by| {
                     (bl[0]..=bh[0]).map(move |bx| (block_key([bx, by, bz]), t as u32))
@@ -1042,17 +1044,10 @@ mod tests {
             let want = brute_force(&params, &patch);
             let mut grid = SparseGrid::new();
             integrate_patch(&mut grid, &params, &patch).unwrap();
-            let mut got = Vec::new();
-            for (key, block) in grid.keys().iter().zip(grid.blocks()) {
-                let b = super::super::sparse_grid::key_block(*key);
-                for (li, vox) in block.iter().enumerate() {
-                    if vox.w > 0.0 {
-                        let c = [li % 8, (li / 8) % 8, li / 64];
-                        got.push(([0, 1, 2].map(|a| b[a] * BLOCK + c[a] as i64), vox.d as f64));
-                    }
-                }
-            }
-            got.sort_by_key(|a| a.0);
+            let got: Vec<([i64; 3], f64)> = voxels_of(&grid)
+                .into_iter()
+                .map(|(c, d, _)| (c, d as f64))
+                .collect();
             assert!(want.len() > 500, "{}", want.len());
             assert_eq!(got.len(), want.len(), "n {n} noise {noise}");
             for ((ka, da), (kb, db)) in got.iter().zip(&want) {
@@ -1064,16 +1059,11 @@ mod tests {
 
     /// Every stored voxel as (coordinates, d, w), sorted.
     fn voxels_of(grid: &SparseGrid) -> Vec<([i64; 3], f32, f32)> {
-        let mut out = Vec::new();
-        for (key, block) in grid.keys().iter().zip(grid.blocks()) {
-            let b = super::super::sparse_grid::key_block(*key);
-            for (li, vox) in block.iter().enumerate() {
-                if vox.w > 0.0 {
-                    let c = [li % 8, (li / 8) % 8, li / 64];
-                    out.push(([0, 1, 2].map(|a| b[a] * BLOCK + c[a] as i64), vox.d, vox.w));
-                }
-            }
-        }
+        let mut out: Vec<_> = grid
+            .observed(0.0)
+            .into_iter()
+            .map(|(c, v)| (c, v.d, v.w))
+            .collect();
         out.sort_by_key(|a| a.0);
         out
     }
