@@ -201,19 +201,11 @@ impl Fusion {
         }
         // pinholes (unobserved voxels enclosed by observed ones) are filled in copies
         // of their blocks
-        let mut holes = if fill_pinholes {
-            pinholes::pinholes(&self.grid, min_weight as f32)
+        let patched = if fill_pinholes {
+            pinholes::filled_blocks(&self.grid, min_weight as f32)
         } else {
             Vec::new()
         };
-        holes.sort_by_key(|e| e.0);
-        let mut patched: Vec<(u32, Box<sparse_grid::Block>)> = Vec::new();
-        for &(b, li, v) in &holes {
-            if patched.last().is_none_or(|p| p.0 != b) {
-                patched.push((b, self.grid.blocks()[b as usize].clone()));
-            }
-            patched.last_mut().expect("pushed above").1[li as usize] = v;
-        }
         let (v, f) =
             marching_cubes::marching_cubes_with(&self.grid, &patched, h, min_weight as f32);
         if f.is_empty() && h > 0.5 * extent {

@@ -19,7 +19,10 @@
 
 use rayon::prelude::*;
 
-use super::sparse_grid::{decode_normal, encode_normal, local_index, SparseGrid, Voxel, BLOCK};
+use super::sparse_grid::{
+    block_key, decode_normal, encode_normal, key_block, local_index, Block, SparseGrid, Voxel,
+    BLOCK,
+};
 use crate::math::DVec3;
 
 /// The largest cluster of unobserved voxels filled (so small that every voxel of it
@@ -46,15 +49,24 @@ pub fn pinholes(grid: &SparseGrid, min_weight: f32) -> Vec<(u32, u16, Voxel)> {
         .into_par_iter()
         .map(|b| {
             let block = &blocks[b];
-            let base = super::sparse_grid::key_block(keys[b]).map(|c| c * BLOCK);
+            let kb = key_block(keys[b]);
+            let base = kb.map(|c| c * BLOCK);
             let mut out = Vec::new();
             // the blocks below this one along x, y and z (for the seed test)
-            let kb = super::sparse_grid::key_block(keys[b]);
             let below: [Option<u32>; 3] = std::array::from_fn(|a| {
                 let mut nb = kb;
                 nb[a] -= 1;
-                grid.find(super::sparse_grid::block_key(nb))
+                grid.find(block_key(nb))
             });
+            // any stored voxel: this block's directly, others through the index
+            let at = |c: [i64; 3]| -> Option<&Voxel> {
+                let l = [c[0] - base[0], c[1] - base[1], c[2] - base[2]];
+                if l.iter().all(|&q| (0..BLOCK).contains(&q)) {
+                    Some(&block[local_index(l[0], l[1], l[2])])
+                } else {
+                    grid.voxel(c)
+                }
+            };
             for z in 0..BLOCK {
                 for y in 0..BLOCK {
                     for x in 0..BLOCK {
@@ -65,14 +77,6 @@ pub fn pinholes(grid: &SparseGrid, min_weight: f32) -> Vec<(u32, u16, Voxel)> {
                         // a cluster is searched from its least voxel (coordinates
                         // ordered z, y, x), whose −x, −y and −z neighbours are outside
                         // it: for an enclosed cluster, observed
-                        let at = |c: [i64; 3]| -> Option<&Voxel> {
-                            let l = [c[0] - base[0], c[1] - base[1], c[2] - base[2]];
-                            if l.iter().all(|&q| (0..BLOCK).contains(&q)) {
-                                Some(&block[local_index(l[0], l[1], l[2])])
-                            } else {
-                                grid.voxel(c)
-                            }
-                        };
                         let c = [base[0] + x, base[1] + y, base[2] + z];
                         let l = [x, y, z];
                         let seed = (0..3).all(|a| {
@@ -93,7 +97,7 @@ pub fn pinholes(grid: &SparseGrid, min_weight: f32) -> Vec<(u32, u16, Voxel)> {
                         if let Some(cluster) = enclosed_cluster(c, &at, &observed) {
                             for v in cluster {
                                 let bi = grid
-                                    .find(super::sparse_grid::block_key(v.map(|q| q >> 3)))
+                                    .find(block_key(v.map(|q| q >> 3)))
                                     .expect("cluster voxels are stored");
                                 let state = fill(v, &at, &observed);
                                 out.push((
@@ -110,6 +114,22 @@ pub fn pinholes(grid: &SparseGrid, min_weight: f32) -> Vec<(u32, u16, Voxel)> {
         })
         .collect();
     found.into_iter().flatten().collect()
+}
+
+/// Copies of the blocks of `grid` that have pinholes, with them filled: `(block index,
+/// contents)` ascending by block index (for [`super::marching_cubes::marching_cubes_with`];
+/// the grid itself is not changed).
+pub fn filled_blocks(grid: &SparseGrid, min_weight: f32) -> Vec<(u32, Box<Block>)> {
+    let mut holes = pinholes(grid, min_weight);
+    holes.sort_by_key(|e| e.0);
+    let mut patched: Vec<(u32, Box<Block>)> = Vec::new();
+    for (b, li, v) in holes {
+        if patched.last().is_none_or(|p| p.0 != b) {
+            patched.push((b, grid.blocks()[b as usize].clone()));
+        }
+        patched.last_mut().expect("pushed above").1[li as usize] = v;
+    }
+    patched
 }
 
 /// The face-connected cluster of unobserved voxels around `start`, sorted by (z, y, x),
