@@ -34,6 +34,7 @@
 //! from seams nothing changes (the cylinder of §7 has no seam). Every term is exact at
 //! rest and the weights sum to 1, so the rest pose stays exact.
 
+use crate::math::dv;
 use crate::mesh::{surface_distances, EdgeGraph};
 
 /// Sweeps of neighbour averaging of the blend weights inside the seam zone. Measured on
@@ -183,14 +184,7 @@ fn smooth_sweep(
     weights: &mut [Vec<(usize, f64)>],
 ) {
     use rayon::prelude::*;
-    let inv_len = |a: usize, b: usize| {
-        let (p, q) = (verts[a], verts[b]);
-        let d = (0..3)
-            .map(|i| (p[i] as f64 - q[i] as f64).powi(2))
-            .sum::<f64>()
-            .sqrt();
-        1.0 / d.max(1e-12)
-    };
+    let inv_len = |a: usize, b: usize| 1.0 / (dv(verts[a]) - dv(verts[b])).length().max(1e-12);
     let prev: &[Vec<(usize, f64)>] = weights;
     let next: Vec<Vec<(usize, f64)>> = zone
         .par_iter()

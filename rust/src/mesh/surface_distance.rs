@@ -5,6 +5,8 @@
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
+use crate::math::dv;
+
 /// A heap entry: min-heap on distance, ties by vertex index (deterministic).
 #[derive(PartialEq)]
 struct Item(f64, u32);
@@ -54,14 +56,7 @@ pub fn surface_distances<'a>(
             if !inside(wu) {
                 continue;
             }
-            let q = verts[wu];
-            let (dx, dy, dz) = (
-                p[0] as f64 - q[0] as f64,
-                p[1] as f64 - q[1] as f64,
-                p[2] as f64 - q[2] as f64,
-            );
-            // f32 inputs: no overflow, so no need for hypot (a libm call)
-            let e = (dx * dx + dy * dy + dz * dz).sqrt();
+            let e = (dv(p) - dv(verts[wu])).length();
             let nd = d + e;
             if nd < dist[wu] && nd <= limit {
                 dist[wu] = nd;
