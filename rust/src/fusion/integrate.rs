@@ -35,7 +35,7 @@ use super::sparse_grid::{
 use crate::error::{Error, Result};
 use crate::geometry::normal_volume::NvTriangle;
 use crate::math::{dv, DVec3};
-use crate::mesh::{surface_distances, vertex_normals, EdgeGraph};
+use crate::mesh::{surface_distances, vertex_normals_into, EdgeGraph, VertexFaces};
 
 /// Fusion parameters (SPEC §3).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -291,10 +291,16 @@ fn validate(params: &FusionParams, patch: &Patch<'_>) -> Result<()> {
 fn normals_and_weights(params: &FusionParams, patch: &Patch<'_>) -> (Vec<[f32; 3]>, Vec<f64>) {
     let (vs, fs) = (patch.vertices, patch.faces);
     let h = params.voxel_size;
-    // independent steps run side by side (the graph and the taper are partly serial)
-    let ((normals, _), graph) = rayon::join(
-        || vertex_normals(vs, fs),
-        || EdgeGraph::with_median_edge(vs, fs),
+    // independent steps run side by side (the graph and the taper are partly serial),
+    // from one vertex→corner table
+    let vf = VertexFaces::new(vs.len(), fs);
+    let (normals, graph) = rayon::join(
+        || {
+            let mut n = vec![[0.0f32; 3]; vs.len()];
+            vertex_normals_into(vs, fs, &vf, &mut n);
+            n
+        },
+        || EdgeGraph::with_median_edge(vs, fs, &vf),
     );
     // Beyond the paper: normals at the voxel scale. Eq. 1 normals of a patch sampled
     // much finer than the voxels are as noisy as its samples, and their normal

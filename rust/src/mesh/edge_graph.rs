@@ -18,21 +18,25 @@ pub struct EdgeGraph {
 impl EdgeGraph {
     /// Build from faces (#F×3) over `nv` vertices.
     pub fn new(nv: usize, faces: &[[u32; 3]]) -> Self {
-        Self::build(nv, faces, None)
+        Self::build(nv, faces, &VertexFaces::new(nv, faces), None)
     }
 
-    /// Build from faces over `vertices` (#V×3), also estimating the median edge
-    /// length (from at most about 4k edges).
-    pub fn with_median_edge(vertices: &[[f32; 3]], faces: &[[u32; 3]]) -> Self {
-        Self::build(vertices.len(), faces, Some(vertices))
+    /// Build from faces over `vertices` (#V×3) and their vertex→corner table `vf`,
+    /// also estimating the median edge length (from at most about 4k edges).
+    pub fn with_median_edge(vertices: &[[f32; 3]], faces: &[[u32; 3]], vf: &VertexFaces) -> Self {
+        Self::build(vertices.len(), faces, vf, Some(vertices))
     }
 
-    fn build(nv: usize, faces: &[[u32; 3]], vertices: Option<&[[f32; 3]]>) -> Self {
+    fn build(
+        nv: usize,
+        faces: &[[u32; 3]],
+        vf: &VertexFaces,
+        vertices: Option<&[[f32; 3]]>,
+    ) -> Self {
         // Per vertex, from its corners: the other two vertices of each incident face
         // (each undirected edge once per face that has it), sorted; a neighbour seen
         // other than twice marks a boundary or non-manifold edge. Parallel over chunks
         // of vertices, joined in order (no global sort).
-        let vf = VertexFaces::new(nv, faces);
         const CHUNK: usize = 4096;
         let parts: Vec<(Vec<u32>, Vec<u32>, Vec<bool>)> = (0..nv.div_ceil(CHUNK))
             .into_par_iter()
@@ -167,7 +171,7 @@ mod tests {
         assert!(!g.is_boundary(0) && !g.is_boundary(6) && g.is_boundary(5));
         assert!(g.neighbours(8).is_empty());
         let v: Vec<[f32; 3]> = (0..nv).map(|i| [i as f32, 0.0, 0.0]).collect();
-        let m = EdgeGraph::with_median_edge(&v, &faces);
+        let m = EdgeGraph::with_median_edge(&v, &faces, &VertexFaces::new(nv, &faces));
         assert_eq!(m.median_edge(), 2.0);
     }
 }
