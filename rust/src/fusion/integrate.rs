@@ -30,7 +30,8 @@ use std::cmp::Ordering;
 use rayon::prelude::*;
 
 use super::sparse_grid::{
-    block_key, check_range, decode_normal, encode_normal, SparseGrid, Voxel, BLOCK, BLOCK_VOXELS,
+    block_key, check_range, decode_normal, encode_normal, local_coords, SparseGrid, Voxel, BLOCK,
+    BLOCK_VOXELS,
 };
 use crate::error::{Error, Result};
 use crate::geometry::normal_volume::NvTriangle;
@@ -756,11 +757,7 @@ fn region_candidates(
         let ob = [o / (PER * PER), (o / PER) % PER, o % PER];
         let mut cands = Vec::new();
         for li in 0..BLOCK_VOXELS {
-            let x = [
-                li as i64 % BLOCK,
-                (li as i64 / BLOCK) % BLOCK,
-                li as i64 / 64,
-            ];
+            let x = local_coords(li);
             let ri = region_index(
                 x[0] + ob[0] * BLOCK,
                 x[1] + ob[1] * BLOCK,

@@ -102,6 +102,13 @@ pub fn local_index(x: i64, y: i64, z: i64) -> usize {
     (x + BLOCK * (y + BLOCK * z)) as usize
 }
 
+/// Inverse of [`local_index`]: the coordinates `(x, y, z)` of local voxel `li`.
+#[inline]
+pub fn local_coords(li: usize) -> [i64; 3] {
+    let i = li as i64;
+    [i % BLOCK, (i / BLOCK) % BLOCK, i / (BLOCK * BLOCK)]
+}
+
 /// Sparse grid of 8³ blocks: a hash map from block key to a dense block index,
 /// blocks stored in insertion order (deterministic for a fixed input order).
 #[derive(Debug, Clone, Default)]
@@ -189,11 +196,7 @@ impl SparseGrid {
             let b = key_block(*key);
             for (li, v) in block.iter().enumerate() {
                 if v.w > min_weight {
-                    let c = [
-                        li as i64 % BLOCK,
-                        (li as i64 / BLOCK) % BLOCK,
-                        li as i64 / 64,
-                    ];
+                    let c = local_coords(li);
                     out.push(([0, 1, 2].map(|a| b[a] * BLOCK + c[a]), *v));
                 }
             }
