@@ -147,16 +147,20 @@ fn taper_from(g: &EdgeGraph, vertices: &[[f32; 3]], length: f64) -> Vec<f32> {
 /// (even fold over) at the voxel scale keep tight prisms.
 struct Prep {
     nv: NvTriangle,
-    unit_n: DVec3,
-    /// orthogonal dual basis of (e1, e2) in the plane: β = (q − V_a)·g1, γ = (q − V_a)·g2
-    g: [DVec3; 2],
-    /// altitudes of the triangle onto the edges opposite `V_a, V_b, V_c`
-    alt: [f64; 3],
     /// the prism as linear constraints over voxel indices (see [`Rows`])
     rows: Rows,
     /// how far the edge constraints reach out beyond the triangle seen along `u`
     reach: f64,
     w: [f64; 3],
+    /// outward edge normals seen along `u` (zero: no constraint) and their offsets
+    /// from `V_a`: a point `P = S + dN` of `NV(T)` has `m̂_e·(P − V_a) ≤ mc_e + |d|·tilt`
+    m: [DVec3; 3],
+    mc: [f64; 3],
+    tilt: f64,
+    /// the height along `u` over the plane is `t = tn·(P − V_a)`, with
+    /// `|t| ≤ |d|·hfac` (`hfac` = ∞ when the face is steep to `u`)
+    tn: DVec3,
+    hfac: f64,
 }
 
 /// A prism as linear constraints over voxel indices `x` (centres `x·h`), iterated in
@@ -510,15 +514,13 @@ fn prepare(
         .fold(0.0, f64::max);
     let reach = dmax * tilt * (1.0 + 1e-9) + 1e-9 * h;
     let cos = u.dot(unit_n);
-    let (tn, height) = if cos >= 0.5 {
+    let (tn, hfac) = if cos >= 0.5 {
         let tan = (1.0 - cos * cos).max(0.0).sqrt() / cos;
-        (
-            nv.n0 / u.dot(nv.n0),
-            dmax * (1.0 + tilt * tan) * (1.0 + 1e-9) + 1e-9 * h,
-        )
+        (nv.n0 / u.dot(nv.n0), (1.0 + tilt * tan) * (1.0 + 1e-9))
     } else {
         (DVec3::ZERO, f64::INFINITY)
     };
+    let height = dmax * hfac + 1e-9 * h;
     let ud = [0.0, u.dot(nv.e1), u.dot(nv.e2)];
     let uslab = [
         ud.iter().copied().fold(f64::INFINITY, f64::min) - dmax * (1.0 + 1e-9) - 1e-9 * h,
@@ -558,7 +560,6 @@ fn prepare(
     let hi = (hi.min(thi + slab) / h)
         .to_array()
         .map(|x| floor_i64(idx(x)));
-    let l2 = l * l;
     let abs_n = u.abs();
     let axis = if abs_n.x >= abs_n.y && abs_n.x >= abs_n.z {
         0
@@ -591,16 +592,14 @@ fn prepare(
     }
     let prep = Prep {
         nv,
-        unit_n,
-        g: [nv.e2.cross(nv.n0) / l2, nv.n0.cross(nv.e1) / l2],
-        alt: [
-            l / (nv.e2 - nv.e1).length(),
-            l / nv.e2.length(),
-            l / nv.e1.length(),
-        ],
         rows: Rows::new(ijk, nv.va, h, &cons[..nc]),
         reach,
         w,
+        m,
+        mc,
+        tilt: tilt * (1.0 + 1e-9),
+        tn,
+        hfac,
     };
     Some((prep, [lo, hi]))
 }
@@ -636,18 +635,13 @@ fn region_candidates(
         let bound = match best[li] {
             None => dmax,
             Some(c) => {
-                // exact: dist(q, T) ≤ |q − S| ≤ |d|, and dist(q, T) is at least
-                // the plane distance and the in-plane distance to the nearest
-                // violated edge line
                 let bound = c.d.abs();
-                let pd = p.unit_n.dot(r);
-                let (bb, gg) = (r.dot(p.g[0]), r.dot(p.g[1]));
-                let aa = 1.0 - bb - gg;
-                let out = (-aa * p.alt[0])
-                    .max(-bb * p.alt[1])
-                    .max(-gg * p.alt[2])
-                    .max(0.0);
-                if pd * pd + out * out > bound * bound {
+                // exact, for a root with |d| ≤ bound: seen along u, P lies within
+                // |d|·tilt of the triangle, and its height over the plane along u
+                // is at most |d|·hfac
+                if (0..3).any(|e| p.m[e].dot(r) - p.mc[e] > bound * p.tilt + 1e-9 * h)
+                    || p.tn.dot(r).abs() > bound * p.hfac + 1e-9 * h
+                {
                     return;
                 }
                 bound
