@@ -30,8 +30,7 @@ use std::cmp::Ordering;
 use rayon::prelude::*;
 
 use super::sparse_grid::{
-    block_key, check_range, decode_normal, encode_normal, local_coords, SparseGrid, Voxel, BLOCK,
-    BLOCK_VOXELS,
+    block_key, check_range, decode_normal, encode_normal, SparseGrid, Voxel, BLOCK,
 };
 use crate::error::{Error, Result};
 use crate::geometry::normal_volume::NvTriangle;
@@ -391,16 +390,12 @@ pub fn integrate_patch_with(
     preps.clear();
     boxes.clear();
     boxes.resize(fs.len(), None);
-    preps.par_extend(
-        fs.par_iter()
-            .zip(boxes.par_iter_mut())
-            .with_min_len(1024)
-            .map(|(f, b)| {
-                let (p, voxel_box) = prepare(f, vs, &normals, &vw, h, dmax)?;
-                *b = Some(voxel_box);
-                Some(p)
-            }),
-    );
+    preps.resize_with(fs.len(), || None);
+    fs.par_iter()
+        .zip(boxes.par_iter_mut())
+        .zip(preps.par_iter_mut())
+        .with_min_len(1024)
+        .for_each(|((f, b), p)| *b = prepare(f, vs, &normals, &vw, h, dmax, p));
     let (preps, boxes): (&[Option<Prep>], &[VoxelBox]) = (preps, boxes);
     report.skipped_triangles = boxes.iter().filter(|b| b.is_none()).count();
     let (mut glo, mut ghi) = ([i64::MAX; 3], [i64::MIN; 3]);
@@ -462,9 +457,10 @@ pub fn integrate_patch_with(
     Ok(report)
 }
 
-/// Prepare face `f` for the voxel loop, with its voxel box `[lo, hi]` (`None`:
-/// skipped — a short normal, no weight, or degenerate). `normals`, `vw`: the patch's
-/// smoothed vertex normals and weights.
+/// Prepare face `f` for the voxel loop into `slot`, and return its voxel box
+/// `[lo, hi]` (`None`: skipped — a short normal, no weight, or degenerate; `slot`
+/// is then left as it was). `normals`, `vw`: the patch's smoothed vertex normals and
+/// weights.
 fn prepare(
     f: &[u32; 3],
     vs: &[[f32; 3]],
@@ -472,7 +468,8 @@ fn prepare(
     vw: &[f64],
     h: f64,
     dmax: f64,
-) -> Option<(Prep, [[i64; 3]; 2])> {
+    slot: &mut Option<Prep>,
+) -> VoxelBox {
     let p = [
         dv(vs[f[0] as usize]),
         dv(vs[f[1] as usize]),
@@ -590,7 +587,7 @@ fn prepare(
             nc += 1;
         }
     }
-    let prep = Prep {
+    *slot = Some(Prep {
         nv,
         rows: Rows::new(ijk, nv.va, h, &cons[..nc]),
         reach,
@@ -600,8 +597,8 @@ fn prepare(
         tilt: tilt * (1.0 + 1e-9),
         tn,
         hfac,
-    };
-    Some((prep, [lo, hi]))
+    });
+    Some([lo, hi])
 }
 
 /// One region's candidates (SPEC §3 step 1, §2.1): its triangles `tris` (ascending) map
@@ -750,16 +747,19 @@ fn region_candidates(
     for o in 0..PER * PER * PER {
         let ob = [o / (PER * PER), (o / PER) % PER, o % PER];
         let mut cands = Vec::new();
-        for li in 0..BLOCK_VOXELS {
-            let x = local_coords(li);
-            let ri = region_index(
-                x[0] + ob[0] * BLOCK,
-                x[1] + ob[1] * BLOCK,
-                x[2] + ob[2] * BLOCK,
-            );
-            if let Some(c) = best[ri].take() {
-                if c.w > 0.0 {
-                    cands.push((li as u16, c));
+        // local index order: x fastest, then y, then z
+        let mut li = 0u16;
+        for z in 0..BLOCK {
+            for y in 0..BLOCK {
+                let row = region_index(ob[0] * BLOCK, y + ob[1] * BLOCK, z + ob[2] * BLOCK);
+                for slot in &mut best[row..row + BLOCK as usize] {
+                    if let Some(c) = *slot {
+                        *slot = None;
+                        if c.w > 0.0 {
+                            cands.push((li, c));
+                        }
+                    }
+                    li += 1;
                 }
             }
         }
@@ -782,8 +782,12 @@ fn region_index(x: i64, y: i64, z: i64) -> usize {
 /// Inverse of [`region_index`].
 #[inline]
 fn region_coords(i: usize) -> [i64; 3] {
-    let i = i as i64;
-    [i % REGION, (i / REGION) % REGION, i / (REGION * REGION)]
+    const M: usize = REGION as usize - 1;
+    [
+        (i & M) as i64,
+        ((i >> REGION_SHIFT) & M) as i64,
+        (i >> (2 * REGION_SHIFT)) as i64,
+    ]
 }
 
 /// The regions each prepared triangle's box touches: the tasks `(region key, start,

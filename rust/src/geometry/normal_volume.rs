@@ -234,7 +234,7 @@ fn quadratic_roots(a: f64, b: f64, c: f64, out: &mut [f64; 2]) -> usize {
 #[inline]
 fn polish(c: [f64; 4], mut lo: f64, mut hi: f64, mut glo: f64, start: f64) -> f64 {
     let mut x = start;
-    let tol = 1e-14 * (hi - lo);
+    let tol = 1e-11 * (hi - lo);
     for _ in 0..100 {
         let gx = eval(c, x);
         if gx == 0.0 {
