@@ -145,6 +145,7 @@ impl NvTriangle {
 
     /// Map `p` into this triangle's normal volume within `|d| ≤ window`: the valid
     /// root of smallest `|d|` whose barycentrics are all `≥ −eps`, or `None`.
+    #[inline(always)]
     pub fn map(&self, p: DVec3, window: f64, eps: f64) -> Option<NvCoord> {
         let c = self.cubic(p);
         let mut roots = [0.0f64; 3];
@@ -158,7 +159,15 @@ impl NvTriangle {
             } else if (glo < 0.0) == (ghi < 0.0) {
                 return None;
             } else {
-                roots[0] = polish(c, -w, w, glo, (-c[0] / c[1]).clamp(-w, w));
+                // start from the quadratic's root near the line's (c3 is of second
+                // order in the normals' differences, so Newton is then done in a step)
+                let disc = c[1] * c[1] - 4.0 * c[0] * c[2];
+                let start = if disc >= 0.0 {
+                    -2.0 * c[0] / (c[1] + disc.sqrt().copysign(c[1]))
+                } else {
+                    -c[0] / c[1]
+                };
+                roots[0] = polish(c, -w, w, glo, start.clamp(-w, w));
                 1
             }
         } else {
@@ -234,7 +243,7 @@ fn quadratic_roots(a: f64, b: f64, c: f64, out: &mut [f64; 2]) -> usize {
 #[inline]
 fn polish(c: [f64; 4], mut lo: f64, mut hi: f64, mut glo: f64, start: f64) -> f64 {
     let mut x = start;
-    let tol = 1e-11 * (hi - lo);
+    let tol = 1e-14 * (hi - lo);
     for _ in 0..100 {
         let gx = eval(c, x);
         if gx == 0.0 {
