@@ -148,17 +148,15 @@ impl NvTriangle {
     #[inline(always)]
     pub fn map(&self, p: DVec3, window: f64, eps: f64) -> Option<NvCoord> {
         let c = self.cubic(p);
-        let mut roots = [0.0f64; 3];
         let w = window;
         // Fast path: |g'| ≥ |c1| − (2|c2| + 3|c3|w)w > 0 on the window, so g is monotone
         // there and has one root at most, bracketed by the window's ends.
-        let n = if c[1].abs() > (2.0 * c[2].abs() + 3.0 * c[3].abs() * w) * w {
+        if c[1].abs() > (2.0 * c[2].abs() + 3.0 * c[3].abs() * w) * w {
             let (glo, ghi) = (eval(c, -w), eval(c, w));
-            if glo == 0.0 || ghi == 0.0 {
-                real_roots_in(c, -w, w, &mut roots)
-            } else if (glo < 0.0) == (ghi < 0.0) {
+            if (glo < 0.0) == (ghi < 0.0) && glo != 0.0 && ghi != 0.0 {
                 return None;
-            } else {
+            }
+            if glo != 0.0 && ghi != 0.0 {
                 // start from the quadratic's root near the line's (c3 is of second
                 // order in the normals' differences, so Newton is then done in a step)
                 let disc = c[1] * c[1] - 4.0 * c[0] * c[2];
@@ -167,36 +165,40 @@ impl NvTriangle {
                 } else {
                     -c[0] / c[1]
                 };
-                roots[0] = polish(c, -w, w, glo, start.clamp(-w, w));
-                1
+                return self.valid_root(p, polish(c, -w, w, glo, start.clamp(-w, w)), eps);
             }
-        } else {
-            real_roots_in(c, -w, w, &mut roots)
-        };
+        }
+        let mut roots = [0.0f64; 3];
+        let n = real_roots_in(c, -w, w, &mut roots);
         let mut best: Option<NvCoord> = None;
         for &d in &roots[..n] {
-            if let Some(b) = &best {
-                if d.abs() >= b.d.abs() {
-                    continue;
-                }
+            if best.is_some_and(|b| d.abs() >= b.d.abs()) {
+                continue;
             }
-            if let Some((alpha, beta, fold)) = self.barycentric_and_fold(p, d) {
-                let gamma = 1.0 - alpha - beta;
-                if alpha >= -eps && beta >= -eps && gamma >= -eps {
-                    let c = NvCoord { alpha, beta, d };
-                    // where converging normals collapse T(d) (their focal point) g(d)
-                    // vanishes without P lying in T(d): accept only roots that give P back
-                    // (sizes in the L1 norm: within √3 of the Euclidean ones, no sqrt).
-                    // While |n(d)| ≥ |n0|/4, P lies in the plane of T(d) to the root's
-                    // precision and is given back to rounding: no need to check.
-                    let tol = 1e-9 * (self.size + (p - self.va).abs().element_sum());
-                    if fold >= 0.25 || (self.point(c) - p).length_squared() <= tol * tol {
-                        best = Some(c);
-                    }
-                }
+            if let Some(c) = self.valid_root(p, d, eps) {
+                best = Some(c);
             }
         }
         best
+    }
+
+    /// The coordinates of `p` at root `d` of its cubic, when valid: `T(d)` not folded
+    /// over, barycentrics all `≥ −eps`, and `p` given back.
+    #[inline(always)]
+    fn valid_root(&self, p: DVec3, d: f64, eps: f64) -> Option<NvCoord> {
+        let (alpha, beta, fold) = self.barycentric_and_fold(p, d)?;
+        let gamma = 1.0 - alpha - beta;
+        if !(alpha >= -eps && beta >= -eps && gamma >= -eps) {
+            return None;
+        }
+        let c = NvCoord { alpha, beta, d };
+        // where converging normals collapse T(d) (their focal point) g(d) vanishes
+        // without P lying in T(d): accept only roots that give P back (sizes in the
+        // L1 norm: within √3 of the Euclidean ones, no sqrt). While |n(d)| ≥ |n0|/4,
+        // P lies in the plane of T(d) to the root's precision and is given back to
+        // rounding: no need to check.
+        let tol = 1e-9 * (self.size + (p - self.va).abs().element_sum());
+        (fold >= 0.25 || (self.point(c) - p).length_squared() <= tol * tol).then_some(c)
     }
 }
 
