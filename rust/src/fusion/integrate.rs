@@ -36,6 +36,7 @@ use crate::error::{Error, Result};
 use crate::geometry::normal_volume::NvTriangle;
 use crate::math::{dv, DVec3};
 use crate::mesh::{surface_distances, vertex_normals_into, EdgeGraph, VertexFaces};
+use glam::Vec3A;
 
 /// Fusion parameters (SPEC §3).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -90,26 +91,28 @@ pub fn boundary_taper(vertices: &[[f32; 3]], faces: &[[u32; 3]], length: f64) ->
 /// Smooth unit normals `#V × 3` by `iterations` Jacobi steps of 1-ring averaging
 /// (deterministic: each vertex sums its neighbours in CSR order).
 fn smooth_normals(g: &EdgeGraph, normals: &[[f32; 3]], iterations: usize) -> Vec<[f32; 3]> {
-    let mut cur: Vec<DVec3> = normals.iter().map(|&n| dv(n)).collect();
+    // in f32 (the normals are f32 in and out), 4-wide, between two buffers
+    let mut cur: Vec<Vec3A> = normals.iter().map(|&n| Vec3A::from_array(n)).collect();
+    let mut next = vec![Vec3A::ZERO; cur.len()];
     for _ in 0..iterations {
-        cur = (0..cur.len())
-            .into_par_iter()
+        next.par_iter_mut()
+            .enumerate()
             .with_min_len(4096)
-            .map(|v| {
-                if cur[v] == DVec3::ZERO {
-                    return DVec3::ZERO;
-                }
-                let mut s = cur[v];
-                for &u in g.neighbours(v) {
-                    s += cur[u as usize];
-                }
-                s.normalize_or(cur[v])
-            })
-            .collect();
+            .for_each(|(v, out)| {
+                let c = cur[v];
+                *out = if c == Vec3A::ZERO {
+                    Vec3A::ZERO
+                } else {
+                    let mut s = c;
+                    for &u in g.neighbours(v) {
+                        s += cur[u as usize];
+                    }
+                    s.normalize_or(c)
+                };
+            });
+        std::mem::swap(&mut cur, &mut next);
     }
-    cur.iter()
-        .map(|n| [n.x as f32, n.y as f32, n.z as f32])
-        .collect()
+    cur.iter().map(|n| n.to_array()).collect()
 }
 
 fn taper_from(g: &EdgeGraph, vertices: &[[f32; 3]], length: f64) -> Vec<f32> {

@@ -69,7 +69,8 @@ fn corner_contributions(vertices: &[[f32; 3]], faces: &[[u32; 3]]) -> Vec<[f64; 
             for k in 0..3 {
                 let e1 = q[(k + 1) % 3] - q[k];
                 let e2 = q[(k + 2) % 3] - q[k];
-                let angle = e1.cross(e2).length().atan2(e1.dot(e2));
+                // |e1 × e2| is twice the area at every corner: l
+                let angle = l.atan2(e1.dot(e2));
                 let w = n * angle;
                 dst[k] = [w.x, w.y, w.z];
             }
