@@ -11,8 +11,13 @@ points with their patch normals.
 
 Columns: integration and extraction time (wall), output triangles, accuracy
 (mean and rms distance of the output vertices to the true sphere, in σ), holes
-(boundary loops) and pieces (connected components). Peers that are not installed
-are reported as such. ``python -m layeranim_rs.benchmarks.fusion [--quick]``.
+(boundary loops) and pieces (connected components). A second table decimates
+layeranim's fused mesh to ``--decimate`` faces with layeranim and with Open3D's
+``simplify_quadric_decimation`` (same mesh, same run): time, whether the result is
+still watertight, and the mean and largest distance of its vertices from the true
+sphere (in units of its radius).
+Peers that are not installed are reported as such.
+``python -m layeranim_rs.benchmarks.fusion [--quick]``.
 """
 
 from __future__ import annotations
@@ -164,12 +169,53 @@ def run_poisson(views: list[dict], depth: int = 8) -> dict[str, Any]:
     )
 
 
+def decimation_table(vertices: np.ndarray, faces: np.ndarray, target: int, r: float) -> None:
+    """Decimate the same fused mesh with layeranim and Open3D; print a table."""
+    print(f"\nDecimation of the layeranim mesh ({len(faces):,} faces) to {target:,} faces:\n")
+    print("| method | seconds | faces | watertight | pieces | mean error / r | max error / r |")
+    print("|---|---:|---:|---|---:|---:|---:|")
+    src = la.TriMesh(
+        np.ascontiguousarray(vertices, np.float32), np.ascontiguousarray(faces, np.uint32)
+    )
+    t0 = time.perf_counter()
+    d = la.decimate(src, target_faces=target)
+    rows = [("layeranim decimate", time.perf_counter() - t0, d.vertices, d.faces)]
+    try:
+        import open3d as o3d
+
+        m = o3d.geometry.TriangleMesh(
+            o3d.utility.Vector3dVector(vertices.astype(np.float64)),
+            o3d.utility.Vector3iVector(faces.astype(np.int32)),
+        )
+        t0 = time.perf_counter()
+        o = m.simplify_quadric_decimation(target)
+        t = time.perf_counter() - t0
+        rows.append(
+            (
+                "Open3D simplify_quadric_decimation",
+                t,
+                np.asarray(o.vertices),
+                np.asarray(o.triangles),
+            )
+        )
+    except ImportError as e:
+        print(f"| Open3D simplify_quadric_decimation | – | – | – | – | – | not installed ({e}) |")
+    for name, t, v, f in rows:
+        q = quality(v, f, r, 1.0)
+        err = np.abs(np.linalg.norm(np.asarray(v, np.float64), axis=1) - r) / r
+        print(
+            f"| {name} | {t:.2f} | {len(f):,} | {q['watertight']} | {q['pieces']} "
+            f"| {err.mean():.4f} | {err.max():.4f} |"
+        )
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--views", type=int, default=20)
     ap.add_argument("--width", type=int, default=320)
     ap.add_argument("--height", type=int, default=240)
     ap.add_argument("--voxels", type=float, default=256, help="voxel size = size / VOXELS")
+    ap.add_argument("--decimate", type=int, default=2000, help="decimation target faces")
     ap.add_argument("--quick", action="store_true", help="10 views of 160×120, voxels 1/128")
     a = ap.parse_args([] if argv is None else argv)
     if a.quick:
@@ -193,12 +239,15 @@ def main(argv: list[str] | None = None) -> None:
         ("Open3D VoxelBlockGrid", lambda: run_vbg(views, h, size, sigma)),
         ("Open3D Poisson", lambda: run_poisson(views)),
     ]
+    fused = None
     for name, fn in runs:
         try:
             r = fn()
         except ImportError as e:
             print(f"| {name} | – | – | – | – | – | – | – | – | not installed ({e}) |")
             continue
+        if fused is None:
+            fused = r["mesh"]
         q = quality(*r["mesh"], 0.5 * size, sigma)
         rate = tris / r["integrate"] / 1e6 if name != "Open3D Poisson" else float("nan")
         print(
@@ -207,6 +256,8 @@ def main(argv: list[str] | None = None) -> None:
             f"{q['pieces']} | {r['note']} |"
         )
     print("\nVDBFusion: no wheels past Python 3.10; not run.")
+    if fused is not None:
+        decimation_table(*fused, a.decimate, 0.5 * size)
 
 
 if __name__ == "__main__":
