@@ -391,6 +391,26 @@ def test_bunny_scans_fuse_close_to_the_stanford_reconstruction(shared_data):
     assert np.median(b) < 0.2e-3 and np.percentile(b, 95) < 1e-3
 
 
+def test_patches_are_read_ahead_in_order_and_a_bad_file_fails_where_it_is(tmp_path):
+    from layeranim_rs.fusion import iter_patches
+
+    folder = tmp_path / "patches"
+    folder.mkdir()
+    made = views(sdf_sphere, 4, 12, 1.15)
+    for i, (p, f) in enumerate(made):
+        la.save_mesh(la.TriMesh(p, f), folder / f"view{i}.obj")
+    ahead = [(Path(n).name, m.n_faces) for n, m in iter_patches(folder)]
+    plain = [(Path(n).name, m.n_faces) for n, m in iter_patches(folder, read_ahead=False)]
+    assert ahead == plain == [(f"view{i}.obj", len(f)) for i, (_, f) in enumerate(made)]
+    # the third file is broken: the first two still arrive, then its error, naming it
+    (folder / "view2.obj").write_text("v 0 0 0\nf 1 2 3\n")
+    got = []
+    with pytest.raises(Exception, match="view2.obj"):
+        for name, _ in iter_patches(folder):
+            got.append(Path(name).name)
+    assert got == ["view0.obj", "view1.obj"]
+
+
 # --- command line -----------------------------------------------------------------
 
 

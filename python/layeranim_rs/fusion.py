@@ -23,10 +23,36 @@ Patch = TriMesh | tuple[npt.NDArray[Any], npt.NDArray[Any]]
 PathLike = str | os.PathLike[str]
 
 
-def iter_patches(inputs: PathLike | Sequence[PathLike]) -> Iterator[tuple[str, TriMesh]]:
+def iter_patches(
+    inputs: PathLike | Sequence[PathLike], read_ahead: bool = True
+) -> Iterator[tuple[str, TriMesh]]:
     """Yield ``(name, mesh)`` for every patch named by ``inputs``: mesh files, folders
     of mesh files (sorted by name) and Stanford ``.conf`` scan sets (each scan moved
-    into the world frame)."""
+    into the world frame).
+
+    With ``read_ahead`` the next patch is read in a worker thread while the caller
+    works on the current one (integration releases the GIL, so reading and fusing
+    overlap); a reading error is raised at the patch it concerns, as without."""
+    it = _iter_patches(inputs)
+    return _read_ahead(it) if read_ahead else it
+
+
+def _read_ahead(it: Iterator[Any]) -> Iterator[Any]:
+    """The items of ``it``, each next one fetched in one worker thread meanwhile."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    end = object()
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="layeranim-read") as pool:
+        pending = pool.submit(next, it, end)
+        while True:
+            item = pending.result()  # re-raises what reading raised
+            if item is end:
+                return
+            pending = pool.submit(next, it, end)
+            yield item
+
+
+def _iter_patches(inputs: PathLike | Sequence[PathLike]) -> Iterator[tuple[str, TriMesh]]:
     from layeranim_rs.io.conf import load_conf
     from layeranim_rs.io.registry import load_mesh, mesh_formats
 
