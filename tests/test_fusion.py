@@ -405,7 +405,7 @@ def test_patches_are_read_ahead_in_order_and_a_bad_file_fails_where_it_is(tmp_pa
     # the third file is broken: the first two still arrive, then its error, naming it
     (folder / "view2.obj").write_text("v 0 0 0\nf 1 2 3\n")
     got = []
-    with pytest.raises(Exception, match="view2.obj"):
+    with pytest.raises(Exception, match=r"view2\.obj"):
         for name, _ in iter_patches(folder):
             got.append(Path(name).name)
     assert got == ["view0.obj", "view1.obj"]
