@@ -171,7 +171,7 @@ def test_pinholes_between_noisy_normal_volumes_are_filled_and_can_be_kept():
     from layeranim_rs.benchmarks.fusion import simulate
 
     h = 1 / 128
-    vol = la.Fusion(h)
+    vol = la.Fusion(h, max_hole_perimeter=0)  # the patches' dropouts left open too
     for v in simulate(12, 160, 120, 1.0, seed=0):
         vol.integrate((v["points"], v["faces"]), sigma=0.005)
     open_ = vol.extract_mesh(fill_pinholes=False)
@@ -389,6 +389,31 @@ def test_bunny_scans_fuse_close_to_the_stanford_reconstruction(shared_data):
     # measured: median 0.03 mm / 95th 0.10 mm both ways at 1 mm voxels
     assert np.median(a) < 0.2e-3 and np.percentile(a, 95) < 1e-3
     assert np.median(b) < 0.2e-3 and np.percentile(b, 95) < 1e-3
+
+
+def test_dropouts_in_patches_are_closed_before_fusion_and_can_be_kept():
+    # the benchmark's range grids drop triangles with a stretched edge: ~1,500 holes
+    # a few samples wide in every patch; tapering the weights towards each of them
+    # leaves voxels unobserved and the fused mesh full of holes
+    from layeranim_rs.benchmarks.fusion import quality, simulate
+
+    h = 1 / 128
+    views = simulate(8, 160, 120, 1.0, seed=1)
+    out = {}
+    for perimeter in (None, 0.0):
+        vol = la.Fusion(h, max_hole_perimeter=perimeter)
+        reps = [vol.integrate((v["points"], v["faces"]), sigma=0.005) for v in views]
+        m = vol.extract_mesh()
+        out[perimeter] = (
+            sum(r["hole_triangles"] for r in reps),
+            quality(*(m.vertices, m.faces), 0.5, 0.005),
+        )
+    (added, closed), (none, kept) = out[None], out[0.0]
+    assert none == 0 and added > 100
+    assert closed["holes"] <= kept["holes"] // 2, (closed["holes"], kept["holes"])
+    assert closed["rms"] <= kept["rms"]
+    with pytest.raises(la.InvalidInputError, match="max_hole_perimeter"):
+        la.Fusion(h, max_hole_perimeter=-1.0)
 
 
 def test_patches_are_read_ahead_in_order_and_a_bad_file_fails_where_it_is(tmp_path):

@@ -90,7 +90,11 @@ class AabbTree:
 @final
 class Fusion:
     def __new__(
-        cls, voxel_size: float, d_max: float | None = None, normal_agreement: float = 0.5
+        cls,
+        voxel_size: float,
+        d_max: float | None = None,
+        normal_agreement: float = 0.5,
+        max_hole_perimeter: float | None = None,
     ) -> Fusion: ...
     @property
     def voxel_size(self) -> float: ...

@@ -100,6 +100,7 @@ def fuse(
     min_piece_faces: int = 16,
     callback: Callable[[int, dict[str, Any]], None] | None = None,
     fill_pinholes: bool = True,
+    max_hole_perimeter: float | None = None,
 ) -> TriMesh:
     """Fuse overlapping patches into one mesh in one call.
 
@@ -108,10 +109,16 @@ def fuse(
     sensor (outward). ``sigma`` is the measurement error of every patch (weight
     ``1/σ²``; sets ``d_max = max(4·voxel_size, 3σ)`` unless ``d_max`` is given).
     ``min_weight``, ``min_piece_faces`` and ``fill_pinholes`` are passed to
-    ``Fusion.extract_mesh``.
+    ``Fusion.extract_mesh``. ``max_hole_perimeter`` (default ``4·d_max``; ``0``: none)
+    is passed to ``Fusion``: each patch's holes up to that perimeter are closed first.
     ``callback(i, report)`` is called after each patch.
     """
-    vol = Fusion(voxel_size, d_max=d_max, normal_agreement=normal_agreement)
+    vol = Fusion(
+        voxel_size,
+        d_max=d_max,
+        normal_agreement=normal_agreement,
+        max_hole_perimeter=max_hole_perimeter,
+    )
     source: Iterable[Any]
     if isinstance(patches, (str, os.PathLike)) or (
         isinstance(patches, (list, tuple))

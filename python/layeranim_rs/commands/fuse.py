@@ -65,6 +65,16 @@ def register(sub: Any) -> None:
         "(by default clusters of up to 6 unobserved voxels enclosed by observed ones are "
         "filled from their neighbours; open space at the rim of the scans never is)",
     )
+    p.add_argument(
+        "--max-hole-perimeter",
+        type=float,
+        default=None,
+        metavar="P",
+        help="close each patch's holes whose boundary loop is at most P long (and has at "
+        "most 16 edges) before fusing it, so dropouts inside good data are fused as the "
+        "surface around them instead of tapering it away (default: 4 × d_max; 0 keeps "
+        "every hole open)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(run=run)
 
@@ -76,7 +86,12 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 2
-    vol = Fusion(args.voxel_size, d_max=args.d_max, normal_agreement=args.normal_agreement)
+    vol = Fusion(
+        args.voxel_size,
+        d_max=args.d_max,
+        normal_agreement=args.normal_agreement,
+        max_hole_perimeter=args.max_hole_perimeter,
+    )
     total = count_patches(args.inputs)
     t0 = time.perf_counter()
     tris = 0

@@ -35,7 +35,9 @@ use super::sparse_grid::{
 use crate::error::{Error, Result};
 use crate::geometry::normal_volume::NvTriangle;
 use crate::math::{dv, DVec3};
-use crate::mesh::{surface_distances, vertex_normals_into, EdgeGraph, VertexFaces};
+use crate::mesh::{
+    small_hole_fills, surface_distances, vertex_normals_into, EdgeGraph, VertexFaces,
+};
 use glam::Vec3A;
 
 /// Fusion parameters (SPEC §3).
@@ -49,6 +51,8 @@ pub struct FusionParams {
     pub cos_max: f64,
     /// length over which weights taper to zero towards a patch boundary
     pub taper: f64,
+    /// holes of a patch with a perimeter up to this are closed first (0: none)
+    pub max_hole: f64,
 }
 
 /// One patch to integrate.
@@ -79,6 +83,8 @@ pub struct IntegrateReport {
     pub visits: usize,
     /// §2.1 solves (a visit that survived the distance bound)
     pub solves: usize,
+    /// triangles added to close the patch's small holes
+    pub hole_triangles: usize,
 }
 
 /// Per-vertex taper `#V`: 0 on boundary vertices (those of an edge with one face, or
@@ -293,6 +299,22 @@ fn validate(params: &FusionParams, patch: &Patch<'_>) -> Result<()> {
     Ok(())
 }
 
+/// The patch's faces with its small holes closed (see [`small_hole_fills`]).
+fn closed_faces<'a>(params: &FusionParams, patch: &Patch<'a>) -> std::borrow::Cow<'a, [[u32; 3]]> {
+    let (vs, fs) = (patch.vertices, patch.faces);
+    if params.max_hole.is_nan() || params.max_hole <= 0.0 {
+        return fs.into();
+    }
+    let fills = small_hole_fills(vs, fs, &VertexFaces::new(vs.len(), fs), params.max_hole);
+    if fills.is_empty() {
+        return fs.into();
+    }
+    let mut all = Vec::with_capacity(fs.len() + fills.len());
+    all.extend_from_slice(fs);
+    all.extend(fills);
+    all.into()
+}
+
 /// The patch's vertex normals at the voxel scale `#V × 3` and vertex weights `#V`
 /// (`1/σ²` × confidence × boundary taper).
 fn normals_and_weights(params: &FusionParams, patch: &Patch<'_>) -> (Vec<[f32; 3]>, Vec<f64>) {
@@ -374,17 +396,23 @@ pub fn integrate_patch_with(
     patch: &Patch<'_>,
     scratch: &mut Scratch,
 ) -> Result<IntegrateReport> {
-    let (vs, fs) = (patch.vertices, patch.faces);
     let h = params.voxel_size;
     let dmax = params.d_max;
     validate(params, patch)?;
     let mut report = IntegrateReport {
-        triangles: fs.len(),
+        triangles: patch.faces.len(),
         ..Default::default()
     };
-    if fs.is_empty() {
+    if patch.faces.is_empty() {
         return Ok(report);
     }
+    let closed = closed_faces(params, patch);
+    report.hole_triangles = closed.len() - patch.faces.len();
+    let patch = &Patch {
+        faces: &closed,
+        ..*patch
+    };
+    let (vs, fs) = (patch.vertices, patch.faces);
     let (normals, vw) = normals_and_weights(params, patch);
 
     // 1. prepare triangles (None = skipped)
@@ -958,6 +986,11 @@ mod tests {
     /// the 6-point box, no culling — what the prisms and bounds must reproduce.
     fn brute_force(params: &FusionParams, patch: &Patch<'_>) -> Vec<([i64; 3], f64)> {
         let (h, dmax) = (params.voxel_size, params.d_max);
+        let closed = closed_faces(params, patch);
+        let patch = &Patch {
+            faces: &closed,
+            ..*patch
+        };
         let (normals, vw) = normals_and_weights(params, patch);
         let mut best: std::collections::BTreeMap<[i64; 3], (f64, f64)> = Default::default();
         for f in patch.faces {
@@ -1005,7 +1038,8 @@ mod tests {
     #[test]
     fn culled_prisms_find_exactly_the_brute_force_candidates() {
         // noisy, curved, finely sampled patches (faces scatter, some fold over) at
-        // two voxel sizes; one patch into an empty grid stores its candidates as-is
+        // two voxel sizes, with dropouts (closed first, as by integration); one patch
+        // into an empty grid stores its candidates as-is
         let mut s = 0x2545_f491_4f6c_dd1du64;
         let mut rnd = move || {
             s ^= s << 13;
@@ -1033,11 +1067,18 @@ mod tests {
                     f.push([a, a + n as u32 + 1, a + n as u32]);
                 }
             }
+            // dropouts: cells (two triangles) away from the rim
+            let k = n as u32;
+            f.retain(|t| {
+                let (i, j) = (t[0] % k, t[0] / k);
+                !(i > 2 && j > 2 && i < k - 3 && j < k - 3 && (i * 7 + j * 3) % 23 == 0)
+            });
             let params = FusionParams {
                 voxel_size: h,
                 d_max: 4.0 * h,
                 cos_max: 0.5,
                 taper: 2.0 * h,
+                max_hole: 16.0 * h,
             };
             let patch = Patch {
                 vertices: &v,
@@ -1047,7 +1088,8 @@ mod tests {
             };
             let want = brute_force(&params, &patch);
             let mut grid = SparseGrid::new();
-            integrate_patch(&mut grid, &params, &patch).unwrap();
+            let rep = integrate_patch(&mut grid, &params, &patch).unwrap();
+            assert!(rep.hole_triangles > 0, "n {n}: the dropouts are closed");
             let got: Vec<([i64; 3], f64)> = voxels_of(&grid)
                 .into_iter()
                 .map(|(c, d, _)| (c, d as f64))
@@ -1098,6 +1140,7 @@ mod tests {
             d_max: 3.0 * h,
             cos_max: 0.5,
             taper: 2.0 * h,
+            max_hole: 0.0,
         };
         let (a, b) = (sheet(0.0), sheet(500.0));
         let mut both_v = a.clone();

@@ -22,6 +22,9 @@ pub const DEFAULT_DMAX_VOXELS: f64 = 4.0;
 pub const DEFAULT_DMAX_SIGMAS: f64 = 3.0;
 /// Weights taper to zero over this many voxel lengths towards patch boundaries.
 pub const TAPER_VOXELS: f64 = 3.0;
+/// Default largest perimeter of a patch hole closed before integration, in units of
+/// `d_max` (see [`crate::mesh::small_hole_fills`]).
+pub const DEFAULT_HOLE_DMAX: f64 = 4.0;
 
 /// An incremental fusion volume.
 #[derive(Debug, Clone)]
@@ -30,6 +33,7 @@ pub struct Fusion {
     voxel_size: f64,
     d_max: Option<f64>,
     cos_max: f64,
+    max_hole: Option<f64>,
     patches: usize,
     triangles: u64,
     bounds: Option<([f64; 3], [f64; 3])>,
@@ -81,11 +85,28 @@ impl Fusion {
             voxel_size,
             d_max,
             cos_max: normal_agreement,
+            max_hole: None,
             patches: 0,
             triangles: 0,
             bounds: None,
             scratch: Default::default(),
         })
+    }
+
+    /// Close the holes of each patch whose boundary loop is at most `perimeter` long
+    /// (and has at most [`crate::mesh::MAX_HOLE_EDGES`] edges) before integrating it;
+    /// `0` closes none. The default (`None`) is `4·d_max`: dropouts in good data are
+    /// fused as the surface around them instead of tapering it away.
+    pub fn set_max_hole_perimeter(&mut self, perimeter: Option<f64>) -> Result<()> {
+        if let Some(p) = perimeter {
+            if !(p >= 0.0 && p.is_finite()) {
+                return Err(Error::invalid(format!(
+                    "max_hole_perimeter must be a number ≥ 0, got {p}"
+                )));
+            }
+        }
+        self.max_hole = perimeter;
+        Ok(())
     }
 
     /// The voxel size.
@@ -129,6 +150,7 @@ impl Fusion {
             d_max,
             cos_max: self.cos_max,
             taper: TAPER_VOXELS * h,
+            max_hole: self.max_hole.unwrap_or(DEFAULT_HOLE_DMAX * d_max),
         };
         let weight = sigma.map_or(1.0, |s| 1.0 / (s * s));
         let patch = Patch {

@@ -14,8 +14,11 @@ use crate::fusion::sparse_grid::decode_normal;
 use crate::fusion::Fusion;
 use crate::mesh::{Attribute, TriMesh};
 
-/// Fusion(voxel_size, d_max=None, normal_agreement=0.5): an incremental normal-volume
-/// fusion volume (SPEC §3) on a sparse grid of 8³ blocks.
+/// Fusion(voxel_size, d_max=None, normal_agreement=0.5, max_hole_perimeter=None): an
+/// incremental normal-volume fusion volume (SPEC §3) on a sparse grid of 8³ blocks.
+/// Each patch's holes with a boundary loop of at most max_hole_perimeter (default
+/// 4·d_max; 0: none) and at most 16 edges are closed before it is integrated, so
+/// dropouts inside good data do not taper its weights away.
 #[pyclass(name = "Fusion", module = "layeranim_rs._core")]
 pub struct PyFusion {
     inner: Fusion,
@@ -47,12 +50,19 @@ fn patch_data(patch: &Bound<'_, PyAny>) -> PyResult<PatchData> {
 #[pymethods]
 impl PyFusion {
     #[new]
-    #[pyo3(signature = (voxel_size, d_max=None, normal_agreement=0.5))]
-    fn new(voxel_size: f64, d_max: Option<f64>, normal_agreement: f64) -> PyResult<Self> {
-        Ok(PyFusion {
-            inner: Fusion::new(voxel_size, d_max, normal_agreement)
-                .map_err(super::errors::to_py)?,
-        })
+    #[pyo3(signature = (voxel_size, d_max=None, normal_agreement=0.5, max_hole_perimeter=None))]
+    fn new(
+        voxel_size: f64,
+        d_max: Option<f64>,
+        normal_agreement: f64,
+        max_hole_perimeter: Option<f64>,
+    ) -> PyResult<Self> {
+        let mut inner =
+            Fusion::new(voxel_size, d_max, normal_agreement).map_err(super::errors::to_py)?;
+        inner
+            .set_max_hole_perimeter(max_hole_perimeter)
+            .map_err(super::errors::to_py)?;
+        Ok(PyFusion { inner })
     }
 
     /// The voxel size.
@@ -112,6 +122,7 @@ impl PyFusion {
         d.set_item("new_blocks", rep.new_blocks)?;
         d.set_item("visits", rep.visits)?;
         d.set_item("solves", rep.solves)?;
+        d.set_item("hole_triangles", rep.hole_triangles)?;
         Ok(d)
     }
 

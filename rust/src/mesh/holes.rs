@@ -1,0 +1,222 @@
+//! Small holes of a mesh: boundary loops short enough to close with a fan.
+//!
+//! Based on: beyond the paper. A range scan or a sensor patch has dropouts (missing
+//! samples, triangles dropped for a stretched edge) that leave holes a few samples
+//! across inside good data. Fusion tapers a patch's weights to zero towards its
+//! boundary edges (SPEC §3 step 2) so that seams between patches do not show; around
+//! a dropout there is no seam, and the taper would only throw the good data around it
+//! away (and leave the voxels over the hole unobserved). [`small_hole_fills`] lists
+//! the triangles that close such holes, so the patch is treated as the surface it is.
+
+use rayon::prelude::*;
+
+use super::VertexFaces;
+use crate::math::{dv, DVec3};
+
+/// Loops of more boundary edges than this are never closed (a fan over a long loop
+/// would be a poor surface).
+pub const MAX_HOLE_EDGES: usize = 16;
+
+/// The triangles that close the holes of `faces` (over `vertices`) whose boundary
+/// loop has 3 to [`MAX_HOLE_EDGES`] distinct vertices and a perimeter of at most
+/// `max_perimeter`: each loop fanned from its first vertex, wound against the loop
+/// (so like the faces around it), loops in the order of their least boundary edge
+/// (deterministic). `vf` is the vertex→corner table of `faces`.
+///
+/// A boundary edge is a directed face edge `a → b` with no face edge `b → a`; an
+/// edge used by several faces in one direction, or by more than two faces, is not
+/// followed, so loops through non-manifold places are left open.
+pub fn small_hole_fills(
+    vertices: &[[f32; 3]],
+    faces: &[[u32; 3]],
+    vf: &VertexFaces,
+    max_perimeter: f64,
+) -> Vec<[u32; 3]> {
+    if max_perimeter.is_nan() || max_perimeter <= 0.0 {
+        return Vec::new();
+    }
+    let next = |c: u32| faces[c as usize / 3][(c as usize % 3 + 1) % 3];
+    // directed boundary edges (a, b), ascending: per vertex a, its corners' next
+    // vertices b with no corner at b whose next vertex is a, and no other corner at a
+    // whose next vertex is b
+    let out: Vec<Vec<(u32, u32)>> = (0..vf.n_vertices())
+        .into_par_iter()
+        .with_min_len(4096)
+        .map(|a| {
+            let cs = vf.corners(a);
+            let mut e: Vec<(u32, u32)> = Vec::new();
+            for &c in cs {
+                let b = next(c);
+                if b as usize == a {
+                    continue;
+                }
+                let twin = vf
+                    .corners(b as usize)
+                    .iter()
+                    .any(|&cb| next(cb) as usize == a);
+                let same = cs.iter().filter(|&&o| next(o) == b).count();
+                if !twin && same == 1 {
+                    e.push((a as u32, b));
+                }
+            }
+            e.sort_unstable();
+            e
+        })
+        .collect();
+    let edges: Vec<(u32, u32)> = out.into_iter().flatten().collect();
+    // loops: from each unused edge follow from → to (the least unused outgoing edge
+    // at a vertex with several), as far as the loop may be closed
+    let mut used = vec![false; edges.len()];
+    let outgoing = |v: u32, used: &[bool]| -> Option<usize> {
+        let s = edges.partition_point(|e| e.0 < v);
+        (s..edges.len())
+            .take_while(|&k| edges[k].0 == v)
+            .find(|&k| !used[k])
+    };
+    let mut fills = Vec::new();
+    let mut chain: Vec<u32> = Vec::with_capacity(MAX_HOLE_EDGES + 1);
+    for s in 0..edges.len() {
+        if used[s] {
+            continue;
+        }
+        used[s] = true;
+        let start = edges[s].0;
+        chain.clear();
+        chain.push(start);
+        let mut cur = edges[s].1;
+        let mut closed = false;
+        while let Some(k) = (cur != start).then(|| outgoing(cur, &used)).flatten() {
+            used[k] = true;
+            chain.push(cur);
+            cur = edges[k].1;
+        }
+        if cur == start {
+            closed = true;
+        }
+        let n = chain.len();
+        if !closed || !(3..=MAX_HOLE_EDGES).contains(&n) {
+            continue;
+        }
+        let mut sorted = chain.clone();
+        sorted.sort_unstable();
+        if sorted.windows(2).any(|w| w[0] == w[1]) {
+            continue; // a pinched loop
+        }
+        let perimeter: f64 = (0..n)
+            .map(|i| {
+                let (p, q) = (chain[i] as usize, chain[(i + 1) % n] as usize);
+                (dv(vertices[q]) - dv(vertices[p])).length()
+            })
+            .sum();
+        if perimeter > max_perimeter {
+            continue;
+        }
+        // a hole's fan faces the way the faces along its loop do; the rim of a small
+        // piece (a lone triangle, say) would be closed by faces turned against it
+        let fan: Vec<[u32; 3]> = (1..n - 1)
+            .map(|i| [chain[0], chain[i + 1], chain[i]])
+            .collect();
+        let area = |t: [u32; 3]| {
+            let p = t.map(|i| dv(vertices[i as usize]));
+            (p[1] - p[0]).cross(p[2] - p[0])
+        };
+        let fan_n: DVec3 = fan.iter().map(|&t| area(t)).sum();
+        let side_n: DVec3 = (0..n)
+            .filter_map(|i| {
+                let (a, b) = (chain[i], chain[(i + 1) % n]);
+                let c = vf.corners(a as usize).iter().find(|&&c| next(c) == b)?;
+                Some(area(faces[*c as usize / 3]))
+            })
+            .sum();
+        if fan_n.dot(side_n) <= 0.0 {
+            continue;
+        }
+        fills.extend(fan);
+    }
+    fills
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::Topology;
+
+    /// An `n × n` vertex grid of unit spacing (two triangles per cell, counter-
+    /// clockwise seen from +z), without the cells in `missing`.
+    fn grid(n: u32, missing: &[(u32, u32)]) -> (Vec<[f32; 3]>, Vec<[u32; 3]>) {
+        let v = (0..n * n)
+            .map(|i| [(i % n) as f32, (i / n) as f32, 0.0])
+            .collect();
+        let mut f = Vec::new();
+        for j in 0..n - 1 {
+            for i in 0..n - 1 {
+                if missing.contains(&(i, j)) {
+                    continue;
+                }
+                let a = j * n + i;
+                f.push([a, a + 1, a + n + 1]);
+                f.push([a, a + n + 1, a + n]);
+            }
+        }
+        (v, f)
+    }
+
+    #[test]
+    fn small_holes_close_consistently_and_the_rim_and_large_holes_stay_open() {
+        // a one-cell hole (perimeter 4), a 2×2-cell hole (perimeter 8), the rim
+        let missing = [(2, 2), (6, 6), (7, 6), (6, 7), (7, 7)];
+        let (v, f) = grid(12, &missing);
+        let vf = VertexFaces::new(v.len(), &f);
+        let before = Topology::new(v.len(), &f);
+        assert_eq!(before.boundary_loops.len(), 3);
+
+        let fills = small_hole_fills(&v, &f, &vf, 5.0);
+        assert_eq!(fills.len(), 2, "the one-cell hole: two triangles");
+        let mut all = f.clone();
+        all.extend(&fills);
+        let after = Topology::new(v.len(), &all);
+        assert_eq!(after.boundary_loops.len(), 2);
+        assert_eq!(after.inconsistent_edges, 0);
+        assert!(after.non_manifold_edges.is_empty());
+        // the fills face the way their neighbours do (+z)
+        for t in &fills {
+            let p = t.map(|i| dv(v[i as usize]));
+            assert!((p[1] - p[0]).cross(p[2] - p[0]).z > 0.0, "{t:?}");
+        }
+
+        // a larger bound closes the 2×2 hole too (8 edges → 6 triangles), never the rim
+        let fills = small_hole_fills(&v, &f, &vf, 1e9);
+        assert_eq!(fills.len(), 2 + 6);
+        let mut all = f.clone();
+        all.extend(&fills);
+        let after = Topology::new(v.len(), &all);
+        assert_eq!(after.boundary_loops.len(), 1, "the rim (44 edges) stays");
+        assert_eq!(after.inconsistent_edges, 0);
+        assert!(small_hole_fills(&v, &f, &vf, 0.0).is_empty());
+    }
+
+    #[test]
+    fn a_pinched_loop_or_a_lone_triangle_is_left_alone() {
+        // two holes sharing a corner vertex make one pinched boundary walk
+        let (v, f) = grid(8, &[(2, 2), (3, 3)]);
+        let vf = VertexFaces::new(v.len(), &f);
+        let fills = small_hole_fills(&v, &f, &vf, 1e9);
+        let mut all = f.clone();
+        all.extend(&fills);
+        let t = Topology::new(v.len(), &all);
+        assert!(t.non_manifold_edges.is_empty());
+        assert_eq!(t.inconsistent_edges, 0);
+        // a single triangle's boundary is its own three edges: closing it would
+        // make a two-sided sliver; so would closing the rim of a small piece
+        let v = vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]];
+        let f = vec![[0, 1, 2]];
+        let vf = VertexFaces::new(3, &f);
+        assert!(small_hole_fills(&v, &f, &vf, 1e9).is_empty());
+        let (v, f) = grid(3, &[]);
+        let vf = VertexFaces::new(v.len(), &f);
+        assert!(
+            small_hole_fills(&v, &f, &vf, 1e9).is_empty(),
+            "an 8-edge rim"
+        );
+    }
+}
