@@ -36,34 +36,29 @@ pub fn small_hole_fills(
         return Vec::new();
     }
     let next = |c: u32| faces[c as usize / 3][(c as usize % 3 + 1) % 3];
-    // directed boundary edges (a, b), ascending: per vertex a, its corners' next
-    // vertices b with no corner at b whose next vertex is a, and no other corner at a
-    // whose next vertex is b
-    let out: Vec<Vec<(u32, u32)>> = (0..vf.n_vertices())
+    let prev = |c: u32| faces[c as usize / 3][(c as usize % 3 + 2) % 3];
+    // directed boundary edges (a, b), ascending: per vertex a, the next vertices b of
+    // its corners that follow a in exactly one face and precede it in none (a face
+    // with the edge b → a has a corner at a whose previous vertex is b)
+    let edges: Vec<(u32, u32)> = (0..vf.n_vertices())
         .into_par_iter()
         .with_min_len(4096)
-        .map(|a| {
+        .flat_map_iter(|a| {
             let cs = vf.corners(a);
-            let mut e: Vec<(u32, u32)> = Vec::new();
-            for &c in cs {
-                let b = next(c);
-                if b as usize == a {
-                    continue;
-                }
-                let twin = vf
-                    .corners(b as usize)
-                    .iter()
-                    .any(|&cb| next(cb) as usize == a);
-                let same = cs.iter().filter(|&&o| next(o) == b).count();
-                if !twin && same == 1 {
-                    e.push((a as u32, b));
-                }
-            }
+            let mut e: Vec<(u32, u32)> = cs
+                .iter()
+                .map(|&c| next(c))
+                .filter(|&b| {
+                    b as usize != a
+                        && cs.iter().filter(|&&o| next(o) == b).count() == 1
+                        && !cs.iter().any(|&o| prev(o) == b)
+                })
+                .map(|b| (a as u32, b))
+                .collect();
             e.sort_unstable();
             e
         })
         .collect();
-    let edges: Vec<(u32, u32)> = out.into_iter().flatten().collect();
     // loops: from each unused edge follow from → to (the least unused outgoing edge
     // at a vertex with several), as far as the loop may be closed
     let mut used = vec![false; edges.len()];
