@@ -10,8 +10,8 @@
 
 use rayon::prelude::*;
 
-use super::VertexFaces;
-use crate::math::{dv, DVec3};
+use super::{face_components, VertexFaces};
+use crate::math::dv;
 
 /// Loops of more boundary edges than this are never closed (a fan over a long loop
 /// would be a poor surface).
@@ -19,8 +19,9 @@ pub const MAX_HOLE_EDGES: usize = 16;
 
 /// The triangles that close the holes of `faces` (over `vertices`) whose boundary
 /// loop has 3 to [`MAX_HOLE_EDGES`] distinct vertices and a perimeter of at most
-/// `max_perimeter`: each loop fanned from its first vertex, wound against the loop
-/// (so like the faces around it), loops in the order of their least boundary edge
+/// `max_perimeter`, shorter than the longest loop of its piece (that one is the
+/// piece's rim): each loop fanned from its first vertex, wound against the loop (so
+/// like the faces around it), loops in the order of their least boundary edge
 /// (deterministic). `vf` is the vertex→corner table of `faces`.
 ///
 /// A boundary edge is a directed face edge `a → b` with no face edge `b → a`; an
@@ -61,6 +62,11 @@ pub fn small_hole_fills(
         .collect();
     // loops: from each unused edge follow from → to (the least unused outgoing edge
     // at a vertex with several), as far as the loop may be closed
+    // every boundary walk: from each unused edge follow from → to (the least unused
+    // outgoing edge at a vertex with several); a closed walk is a loop, kept (its
+    // vertices only when it could be closed) with its perimeter and the piece of the
+    // face along its first edge
+    let (_, piece) = face_components(vf.n_vertices(), faces);
     let mut used = vec![false; edges.len()];
     let outgoing = |v: u32, used: &[bool]| -> Option<usize> {
         let s = edges.partition_point(|e| e.0 < v);
@@ -68,65 +74,54 @@ pub fn small_hole_fills(
             .take_while(|&k| edges[k].0 == v)
             .find(|&k| !used[k])
     };
-    let mut fills = Vec::new();
-    let mut chain: Vec<u32> = Vec::with_capacity(MAX_HOLE_EDGES + 1);
+    let length = |p: u32, q: u32| (dv(vertices[q as usize]) - dv(vertices[p as usize])).length();
+    let mut loops: Vec<(u32, f64, Option<Vec<u32>>)> = Vec::new();
+    let mut chain: Vec<u32> = Vec::new();
     for s in 0..edges.len() {
         if used[s] {
             continue;
         }
         used[s] = true;
-        let start = edges[s].0;
+        let (start, first) = edges[s];
         chain.clear();
         chain.push(start);
-        let mut cur = edges[s].1;
-        let mut closed = false;
+        let mut perimeter = length(start, first);
+        let mut cur = first;
         while let Some(k) = (cur != start).then(|| outgoing(cur, &used)).flatten() {
             used[k] = true;
             chain.push(cur);
+            perimeter += length(cur, edges[k].1);
             cur = edges[k].1;
         }
-        if cur == start {
-            closed = true;
+        if cur != start {
+            continue; // an open walk (through a non-manifold place)
         }
+        let c = vf
+            .corners(start as usize)
+            .iter()
+            .find(|&&c| next(c) == first);
+        let Some(&c) = c else { continue };
         let n = chain.len();
-        if !closed || !(3..=MAX_HOLE_EDGES).contains(&n) {
-            continue;
-        }
         let mut sorted = chain.clone();
         sorted.sort_unstable();
-        if sorted.windows(2).any(|w| w[0] == w[1]) {
-            continue; // a pinched loop
-        }
-        let perimeter: f64 = (0..n)
-            .map(|i| {
-                let (p, q) = (chain[i] as usize, chain[(i + 1) % n] as usize);
-                (dv(vertices[q]) - dv(vertices[p])).length()
-            })
-            .sum();
-        if perimeter > max_perimeter {
+        let simple = sorted.windows(2).all(|w| w[0] != w[1]);
+        let keep = ((3..=MAX_HOLE_EDGES).contains(&n) && simple).then(|| chain.clone());
+        loops.push((piece[c as usize / 3], perimeter, keep));
+    }
+    // the longest loop of each piece is its rim (a lone triangle's three edges, a
+    // patch's outline): never closed
+    let mut rim = std::collections::HashMap::<u32, f64>::new();
+    for &(p, per, _) in &loops {
+        let r = rim.entry(p).or_insert(per);
+        *r = r.max(per);
+    }
+    let mut fills = Vec::new();
+    for (p, per, chain) in loops {
+        let Some(chain) = chain else { continue };
+        if per > max_perimeter || per >= rim[&p] {
             continue;
         }
-        // a hole's fan faces the way the faces along its loop do; the rim of a small
-        // piece (a lone triangle, say) would be closed by faces turned against it
-        let fan: Vec<[u32; 3]> = (1..n - 1)
-            .map(|i| [chain[0], chain[i + 1], chain[i]])
-            .collect();
-        let area = |t: [u32; 3]| {
-            let p = t.map(|i| dv(vertices[i as usize]));
-            (p[1] - p[0]).cross(p[2] - p[0])
-        };
-        let fan_n: DVec3 = fan.iter().map(|&t| area(t)).sum();
-        let side_n: DVec3 = (0..n)
-            .filter_map(|i| {
-                let (a, b) = (chain[i], chain[(i + 1) % n]);
-                let c = vf.corners(a as usize).iter().find(|&&c| next(c) == b)?;
-                Some(area(faces[*c as usize / 3]))
-            })
-            .sum();
-        if fan_n.dot(side_n) <= 0.0 {
-            continue;
-        }
-        fills.extend(fan);
+        fills.extend((1..chain.len() - 1).map(|i| [chain[0], chain[i + 1], chain[i]]));
     }
     fills
 }
