@@ -300,29 +300,39 @@ fn validate(params: &FusionParams, patch: &Patch<'_>) -> Result<()> {
 }
 
 /// The patch's faces with its small holes closed (see [`small_hole_fills`]).
-fn closed_faces<'a>(params: &FusionParams, patch: &Patch<'a>) -> std::borrow::Cow<'a, [[u32; 3]]> {
+/// With the vertex→corner table of the faces returned, when it was built.
+fn closed_faces<'a>(
+    params: &FusionParams,
+    patch: &Patch<'a>,
+) -> (std::borrow::Cow<'a, [[u32; 3]]>, Option<VertexFaces>) {
     let (vs, fs) = (patch.vertices, patch.faces);
     if params.max_hole.is_nan() || params.max_hole <= 0.0 {
-        return fs.into();
+        return (fs.into(), None);
     }
-    let fills = small_hole_fills(vs, fs, &VertexFaces::new(vs.len(), fs), params.max_hole);
+    let vf = VertexFaces::new(vs.len(), fs);
+    let fills = small_hole_fills(vs, fs, &vf, params.max_hole);
     if fills.is_empty() {
-        return fs.into();
+        return (fs.into(), Some(vf));
     }
     let mut all = Vec::with_capacity(fs.len() + fills.len());
     all.extend_from_slice(fs);
     all.extend(fills);
-    all.into()
+    (all.into(), None)
 }
 
 /// The patch's vertex normals at the voxel scale `#V × 3` and vertex weights `#V`
 /// (`1/σ²` × confidence × boundary taper).
-fn normals_and_weights(params: &FusionParams, patch: &Patch<'_>) -> (Vec<[f32; 3]>, Vec<f64>) {
+/// `vf`: the patch's vertex→corner table when already built.
+fn normals_and_weights(
+    params: &FusionParams,
+    patch: &Patch<'_>,
+    vf: Option<VertexFaces>,
+) -> (Vec<[f32; 3]>, Vec<f64>) {
     let (vs, fs) = (patch.vertices, patch.faces);
     let h = params.voxel_size;
     // independent steps run side by side (the graph and the taper are partly serial),
     // from one vertex→corner table
-    let vf = VertexFaces::new(vs.len(), fs);
+    let vf = vf.unwrap_or_else(|| VertexFaces::new(vs.len(), fs));
     let (normals, graph) = rayon::join(
         || {
             let mut n = vec![[0.0f32; 3]; vs.len()];
@@ -406,14 +416,14 @@ pub fn integrate_patch_with(
     if patch.faces.is_empty() {
         return Ok(report);
     }
-    let closed = closed_faces(params, patch);
+    let (closed, vf) = closed_faces(params, patch);
     report.hole_triangles = closed.len() - patch.faces.len();
     let patch = &Patch {
         faces: &closed,
         ..*patch
     };
     let (vs, fs) = (patch.vertices, patch.faces);
-    let (normals, vw) = normals_and_weights(params, patch);
+    let (normals, vw) = normals_and_weights(params, patch, vf);
 
     // 1. prepare triangles (None = skipped)
     // and their voxel boxes apart (compact, for the passes over all triangles)
@@ -986,12 +996,12 @@ mod tests {
     /// the 6-point box, no culling — what the prisms and bounds must reproduce.
     fn brute_force(params: &FusionParams, patch: &Patch<'_>) -> Vec<([i64; 3], f64)> {
         let (h, dmax) = (params.voxel_size, params.d_max);
-        let closed = closed_faces(params, patch);
+        let (closed, vf) = closed_faces(params, patch);
         let patch = &Patch {
             faces: &closed,
             ..*patch
         };
-        let (normals, vw) = normals_and_weights(params, patch);
+        let (normals, vw) = normals_and_weights(params, patch, vf);
         let mut best: std::collections::BTreeMap<[i64; 3], (f64, f64)> = Default::default();
         for f in patch.faces {
             let p = f.map(|i| dv(patch.vertices[i as usize]));

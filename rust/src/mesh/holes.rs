@@ -66,7 +66,6 @@ pub fn small_hole_fills(
     // outgoing edge at a vertex with several); a closed walk is a loop, kept (its
     // vertices only when it could be closed) with its perimeter and the piece of the
     // face along its first edge
-    let (_, piece) = face_components(vf.n_vertices(), faces);
     let mut used = vec![false; edges.len()];
     let outgoing = |v: u32, used: &[bool]| -> Option<usize> {
         let s = edges.partition_point(|e| e.0 < v);
@@ -106,10 +105,18 @@ pub fn small_hole_fills(
         sorted.sort_unstable();
         let simple = sorted.windows(2).all(|w| w[0] != w[1]);
         let keep = ((3..=MAX_HOLE_EDGES).contains(&n) && simple).then(|| chain.clone());
-        loops.push((piece[c as usize / 3], perimeter, keep));
+        loops.push((c / 3, perimeter, keep)); // (face, …): its piece below
+    }
+    if !loops.iter().any(|l| l.2.is_some() && l.1 <= max_perimeter) {
+        return Vec::new();
     }
     // the longest loop of each piece is its rim (a lone triangle's three edges, a
     // patch's outline): never closed
+    let (_, piece) = face_components(vf.n_vertices(), faces);
+    let loops: Vec<(u32, f64, Option<Vec<u32>>)> = loops
+        .into_iter()
+        .map(|(f, per, chain)| (piece[f as usize], per, chain))
+        .collect();
     let mut rim = std::collections::HashMap::<u32, f64>::new();
     for &(p, per, _) in &loops {
         let r = rim.entry(p).or_insert(per);
