@@ -19,7 +19,6 @@
 //! index).
 
 use std::cmp::Ordering;
-use std::collections::BinaryHeap;
 
 use crate::error::{Error, Result};
 use crate::math::{dv, DMat3, DVec3};
@@ -133,6 +132,71 @@ impl PartialOrd for Entry {
     }
 }
 
+/// A 4-ary max-heap (the greatest by `Ord` pops first): half the depth of a binary
+/// heap, so fewer cache misses per pop on a queue of a million collapses. For a total
+/// order it pops in the same order as `std::collections::BinaryHeap`.
+struct Heap4<T> {
+    v: Vec<T>,
+}
+
+impl<T: Ord> Heap4<T> {
+    /// Heapify `v` bottom-up (linear time).
+    fn from_vec(v: Vec<T>) -> Self {
+        let mut h = Heap4 { v };
+        if h.v.len() > 1 {
+            for i in (0..=(h.v.len() - 2) / 4).rev() {
+                h.sift_down(i);
+            }
+        }
+        h
+    }
+
+    fn push(&mut self, x: T) {
+        self.v.push(x);
+        let mut i = self.v.len() - 1;
+        while i > 0 {
+            let p = (i - 1) / 4;
+            if self.v[i] <= self.v[p] {
+                break;
+            }
+            self.v.swap(i, p);
+            i = p;
+        }
+    }
+
+    fn pop(&mut self) -> Option<T> {
+        if self.v.is_empty() {
+            return None;
+        }
+        let top = self.v.swap_remove(0);
+        if !self.v.is_empty() {
+            self.sift_down(0);
+        }
+        Some(top)
+    }
+
+    fn sift_down(&mut self, mut i: usize) {
+        let n = self.v.len();
+        loop {
+            let c = 4 * i + 1;
+            if c >= n {
+                return;
+            }
+            let mut m = c;
+            for j in c + 1..(c + 4).min(n) {
+                if self.v[j] > self.v[m] {
+                    m = j;
+                }
+            }
+            if self.v[m] <= self.v[i] {
+                return;
+            }
+            self.v.swap(i, m);
+            i = m;
+        }
+    }
+}
+
 struct State {
     pos: Vec<DVec3>,
     faces: Vec<[u32; 3]>,
@@ -188,19 +252,26 @@ impl State {
         true
     }
 
-    fn push(&self, heap: &mut BinaryHeap<Entry>, a: u32, b: u32) {
+    fn push(&self, heap: &mut Heap4<Entry>, a: u32, b: u32) {
+        if let Some(e) = self.entry(a, b) {
+            heap.push(e);
+        }
+    }
+
+    /// The queue entry of edge `(a, b)`, when it may be collapsed.
+    fn entry(&self, a: u32, b: u32) -> Option<Entry> {
         let (a, b) = (a.min(b), a.max(b));
         if !self.usable(a, b) {
-            return;
+            return None;
         }
         let (_, err) = self.placement(a, b);
-        heap.push(Entry {
+        Some(Entry {
             err,
             a,
             b,
             va: self.version[a as usize],
             vb: self.version[b as usize],
-        });
+        })
     }
 
     fn neighbours(&self, v: u32, out: &mut Vec<u32>) {
@@ -431,10 +502,7 @@ pub fn decimate(
         uvs,
         uv_faces,
     };
-    let mut heap = BinaryHeap::with_capacity(edges.len());
-    for &(a, b) in &edges {
-        st.push(&mut heap, a, b);
-    }
+    let mut heap = Heap4::from_vec(edges.iter().filter_map(|&(a, b)| st.entry(a, b)).collect());
     let mut n_faces = st.faces.len();
     let mut report = DecimateReport {
         faces_before: n_faces,
@@ -527,6 +595,33 @@ pub fn decimate(
 mod tests {
     use super::*;
     use crate::mesh::Topology;
+
+    #[test]
+    fn the_four_ary_heap_pops_greatest_first_like_the_binary_heap() {
+        let mut x = 0x9e37_79b9_u64;
+        let mut next = move || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x % 1000
+        };
+        let start: Vec<u64> = (0..777).map(|_| next()).collect();
+        let mut ours = Heap4::from_vec(start.clone());
+        let mut std_heap = std::collections::BinaryHeap::from(start);
+        for round in 0..2000 {
+            if round % 3 == 0 {
+                let v = next();
+                ours.push(v);
+                std_heap.push(v);
+            } else {
+                assert_eq!(ours.pop(), std_heap.pop());
+            }
+        }
+        while let Some(v) = std_heap.pop() {
+            assert_eq!(ours.pop(), Some(v));
+        }
+        assert_eq!(ours.pop(), None);
+    }
 
     /// A UV sphere: `n` rings × `2n` segments (poles as single vertices).
     fn sphere(n: usize) -> TriMesh {
