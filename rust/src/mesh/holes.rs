@@ -60,8 +60,6 @@ pub fn small_hole_fills(
             e
         })
         .collect();
-    // loops: from each unused edge follow from → to (the least unused outgoing edge
-    // at a vertex with several), as far as the loop may be closed
     // every boundary walk: from each unused edge follow from → to (the least unused
     // outgoing edge at a vertex with several); a closed walk is a loop, kept (its
     // vertices only when it could be closed) with its perimeter and the piece of the
@@ -100,11 +98,15 @@ pub fn small_hole_fills(
             .iter()
             .find(|&&c| next(c) == first);
         let Some(&c) = c else { continue };
-        let n = chain.len();
-        let mut sorted = chain.clone();
-        sorted.sort_unstable();
-        let simple = sorted.windows(2).all(|w| w[0] != w[1]);
-        let keep = ((3..=MAX_HOLE_EDGES).contains(&n) && simple).then(|| chain.clone());
+        let keep = (3..=MAX_HOLE_EDGES).contains(&chain.len()).then(|| {
+            let mut sorted = chain.clone();
+            sorted.sort_unstable();
+            sorted
+                .windows(2)
+                .all(|w| w[0] != w[1])
+                .then(|| chain.clone())
+        });
+        let keep = keep.flatten(); // a pinched walk (a vertex twice) is not closed
         loops.push((c / 3, perimeter, keep)); // (face, …): its piece below
     }
     if !loops.iter().any(|l| l.2.is_some() && l.1 <= max_perimeter) {
