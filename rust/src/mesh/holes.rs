@@ -10,6 +10,7 @@
 
 use rayon::prelude::*;
 
+use super::topology::boundary_walks;
 use super::{face_components, VertexFaces};
 use crate::math::dv;
 
@@ -60,55 +61,31 @@ pub fn small_hole_fills(
             e
         })
         .collect();
-    // every boundary walk: from each unused edge follow from → to (the least unused
-    // outgoing edge at a vertex with several); a closed walk is a loop, kept (its
-    // vertices only when it could be closed) with its perimeter and the piece of the
-    // face along its first edge
-    let mut used = vec![false; edges.len()];
-    let outgoing = |v: u32, used: &[bool]| -> Option<usize> {
-        let s = edges.partition_point(|e| e.0 < v);
-        (s..edges.len())
-            .take_while(|&k| edges[k].0 == v)
-            .find(|&k| !used[k])
-    };
-    let length = |p: u32, q: u32| (dv(vertices[q as usize]) - dv(vertices[p as usize])).length();
+    // every closed boundary walk is a loop, kept (its vertices only when it could be
+    // closed) with its perimeter and the face along its first edge
     let mut loops: Vec<(u32, f64, Option<Vec<u32>>)> = Vec::new();
-    let mut chain: Vec<u32> = Vec::new();
-    for s in 0..edges.len() {
-        if used[s] {
-            continue;
-        }
-        used[s] = true;
-        let (start, first) = edges[s];
-        chain.clear();
-        chain.push(start);
-        let mut perimeter = length(start, first);
-        let mut cur = first;
-        while let Some(k) = (cur != start).then(|| outgoing(cur, &used)).flatten() {
-            used[k] = true;
-            chain.push(cur);
-            perimeter += length(cur, edges[k].1);
-            cur = edges[k].1;
-        }
-        if cur != start {
-            continue; // an open walk (through a non-manifold place)
-        }
-        let c = vf
-            .corners(start as usize)
-            .iter()
-            .find(|&&c| next(c) == first);
-        let Some(&c) = c else { continue };
-        let keep = (3..=MAX_HOLE_EDGES).contains(&chain.len()).then(|| {
-            let mut sorted = chain.clone();
+    boundary_walks(&edges, |chain, closed, first| {
+        let (start, to) = edges[first];
+        let c = vf.corners(start as usize).iter().find(|&&c| next(c) == to);
+        let (true, Some(&c)) = (closed, c) else {
+            return; // an open walk (through a non-manifold place)
+        };
+        let n = chain.len();
+        let perimeter: f64 = (0..n)
+            .map(|i| {
+                let (p, q) = (chain[i] as usize, chain[(i + 1) % n] as usize);
+                (dv(vertices[q]) - dv(vertices[p])).length()
+            })
+            .sum();
+        // short enough to close, and not pinched (no vertex twice)
+        let simple = || {
+            let mut sorted = chain.to_vec();
             sorted.sort_unstable();
-            sorted
-                .windows(2)
-                .all(|w| w[0] != w[1])
-                .then(|| chain.clone())
-        });
-        let keep = keep.flatten(); // a pinched walk (a vertex twice) is not closed
+            sorted.windows(2).all(|w| w[0] != w[1])
+        };
+        let keep = ((3..=MAX_HOLE_EDGES).contains(&n) && simple()).then(|| chain.to_vec());
         loops.push((c / 3, perimeter, keep)); // (face, …): its piece below
-    }
+    });
     if !loops.iter().any(|l| l.2.is_some() && l.1 <= max_perimeter) {
         return Vec::new();
     }

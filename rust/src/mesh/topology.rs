@@ -115,6 +115,47 @@ pub fn face_components(n_vertices: usize, faces: &[[u32; 3]]) -> (usize, Vec<u32
     (count, ids)
 }
 
+/// Walk directed boundary edges `(from, to)`, sorted, into chains: from each unused
+/// edge follow from → to, taking the least unused outgoing edge at a vertex with
+/// several (deterministic), until the walk returns to its start (closed) or meets a
+/// vertex with no unused outgoing edge (open, through a non-manifold place). Calls
+/// `f(chain, closed, first edge index)` for each walk, in the order of its first edge.
+pub(crate) fn boundary_walks(edges: &[(u32, u32)], mut f: impl FnMut(&[u32], bool, usize)) {
+    let mut used = vec![false; edges.len()];
+    let find = |v: u32, used: &[bool]| -> Option<usize> {
+        let start = edges.partition_point(|e| e.0 < v);
+        (start..edges.len())
+            .take_while(|&k| edges[k].0 == v)
+            .find(|&k| !used[k])
+    };
+    let mut chain = Vec::new();
+    for s in 0..edges.len() {
+        if used[s] {
+            continue;
+        }
+        used[s] = true;
+        let start = edges[s].0;
+        chain.clear();
+        chain.push(start);
+        let mut cur = edges[s].1;
+        let mut closed = true;
+        while cur != start {
+            chain.push(cur);
+            match find(cur, &used) {
+                Some(k) => {
+                    used[k] = true;
+                    cur = edges[k].1;
+                }
+                None => {
+                    closed = false;
+                    break;
+                }
+            }
+        }
+        f(&chain, closed, s);
+    }
+}
+
 impl Topology {
     /// Analyse `faces` over `n_vertices` vertices (indices must be in range).
     pub fn new(n_vertices: usize, faces: &[[u32; 3]]) -> Self {
@@ -165,36 +206,10 @@ impl Topology {
             i = j;
         }
 
-        // boundary loops: follow from -> to; at a vertex with several outgoing
-        // boundary edges take them in sorted order (deterministic).
         boundary.sort_unstable();
-        let mut used = vec![false; boundary.len()];
-        let find = |v: u32, used: &[bool]| -> Option<usize> {
-            let start = boundary.partition_point(|e| e.0 < v);
-            (start..boundary.len())
-                .take_while(|&k| boundary[k].0 == v)
-                .find(|&k| !used[k])
-        };
-        for s in 0..boundary.len() {
-            if used[s] {
-                continue;
-            }
-            used[s] = true;
-            let start = boundary[s].0;
-            let mut chain = vec![start];
-            let mut cur = boundary[s].1;
-            while cur != start {
-                chain.push(cur);
-                match find(cur, &used) {
-                    Some(k) => {
-                        used[k] = true;
-                        cur = boundary[k].1;
-                    }
-                    None => break, // open chain (non-manifold boundary): keep what we have
-                }
-            }
-            t.boundary_loops.push(chain);
-        }
+        boundary_walks(&boundary, |chain, _, _| {
+            t.boundary_loops.push(chain.to_vec())
+        });
 
         let mut usedv = vec![false; n_vertices];
         for f in faces {
