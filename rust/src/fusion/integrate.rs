@@ -299,6 +299,21 @@ fn validate(params: &FusionParams, patch: &Patch<'_>) -> Result<()> {
     Ok(())
 }
 
+/// A patch's faces with its holes closed, its vertex normals and weights.
+type ClosedPatch<'a> = (std::borrow::Cow<'a, [[u32; 3]]>, Vec<[f32; 3]>, Vec<f64>);
+
+/// The patch's faces with its small holes closed, and their vertex normals and
+/// weights (see [`closed_faces`], [`normals_and_weights`]).
+fn closed_patch<'a>(params: &FusionParams, patch: &Patch<'a>) -> ClosedPatch<'a> {
+    let (faces, vf) = closed_faces(params, patch);
+    let closed = Patch {
+        faces: &faces,
+        ..*patch
+    };
+    let (normals, vw) = normals_and_weights(params, &closed, vf);
+    (faces, normals, vw)
+}
+
 /// The patch's faces with its small holes closed (see [`small_hole_fills`]).
 /// With the vertex→corner table of the faces returned, when it was built.
 fn closed_faces<'a>(
@@ -416,14 +431,9 @@ pub fn integrate_patch_with(
     if patch.faces.is_empty() {
         return Ok(report);
     }
-    let (closed, vf) = closed_faces(params, patch);
+    let (closed, normals, vw) = closed_patch(params, patch);
     report.hole_triangles = closed.len() - patch.faces.len();
-    let patch = &Patch {
-        faces: &closed,
-        ..*patch
-    };
-    let (vs, fs) = (patch.vertices, patch.faces);
-    let (normals, vw) = normals_and_weights(params, patch, vf);
+    let (vs, fs) = (patch.vertices, &closed[..]);
 
     // 1. prepare triangles (None = skipped)
     // and their voxel boxes apart (compact, for the passes over all triangles)
@@ -500,7 +510,7 @@ pub fn integrate_patch_with(
 
 /// Prepare face `f` for the voxel loop into `slot`, and return its voxel box
 /// `[lo, hi]` (`None`: skipped — a short normal, no weight, or degenerate; `slot`
-/// is then left as it was). `normals`, `vw`: the patch's smoothed vertex normals and
+/// is then not written). `normals`, `vw`: the patch's smoothed vertex normals and
 /// weights.
 fn prepare(
     f: &[u32; 3],
@@ -996,12 +1006,11 @@ mod tests {
     /// the 6-point box, no culling — what the prisms and bounds must reproduce.
     fn brute_force(params: &FusionParams, patch: &Patch<'_>) -> Vec<([i64; 3], f64)> {
         let (h, dmax) = (params.voxel_size, params.d_max);
-        let (closed, vf) = closed_faces(params, patch);
+        let (closed, normals, vw) = closed_patch(params, patch);
         let patch = &Patch {
             faces: &closed,
             ..*patch
         };
-        let (normals, vw) = normals_and_weights(params, patch, vf);
         let mut best: std::collections::BTreeMap<[i64; 3], (f64, f64)> = Default::default();
         for f in patch.faces {
             let p = f.map(|i| dv(patch.vertices[i as usize]));

@@ -153,10 +153,11 @@ impl NvTriangle {
         // there and has one root at most, bracketed by the window's ends.
         if c[1].abs() > (2.0 * c[2].abs() + 3.0 * c[3].abs() * w) * w {
             let (glo, ghi) = (eval(c, -w), eval(c, w));
-            if (glo < 0.0) == (ghi < 0.0) && glo != 0.0 && ghi != 0.0 {
-                return None;
-            }
+            // (a root at an end of the window goes to the general path below)
             if glo != 0.0 && ghi != 0.0 {
+                if (glo < 0.0) == (ghi < 0.0) {
+                    return None;
+                }
                 // start from the quadratic's root near the line's (c3 is of second
                 // order in the normals' differences, so Newton is then done in a step)
                 let disc = c[1] * c[1] - 4.0 * c[0] * c[2];
