@@ -264,6 +264,60 @@ def test_incremental_api_stats_and_inputs():
     assert 3.0 < ratio < 5.5, ratio
 
 
+def test_integrate_many_equals_one_by_one_and_names_the_patch_that_fails():
+    from layeranim_rs.fusion import integrate_patches
+
+    ps = views(sdf_sphere, 5, 24, 1.15, sigma=0.005)  # odd: the last pair has one
+    one = la.Fusion(0.08)
+    singly = [one.integrate(p, sigma=0.005) for p in ps]
+    many = la.Fusion(0.08)
+    assert many.integrate_many(ps, sigma=0.005) == singly
+    assert many.d_max == one.d_max and many.stats() == one.stats()
+    a, b = one.extract_mesh(), many.extract_mesh()
+    assert a.vertices.tobytes() == b.vertices.tobytes() and a.faces.tobytes() == b.faces.tobytes()
+
+    # patch 2 is bad: 0 and 1 stay integrated, and the error says which and why
+    bad = (ps[2][0], np.array([[0, 1, 10**6]], np.uint32))
+    vol = la.Fusion(0.08)
+    with pytest.raises(la.InvalidInputError, match=r"^patch 2: faces\[0\]") as e:
+        vol.integrate_many([ps[0], ps[1], bad, ps[3]], sigma=0.005)
+    assert e.value.patch == 2 and e.value.reports == singly[:2]
+    assert "patches 0–1 stay integrated" in str(e.value)
+    assert e.value.reason.startswith("faces[0]")
+    assert vol.stats()["patches"] == 2
+    # the second of a pair fails: the first is integrated; a bad sigma fails the first
+    vol = la.Fusion(0.08)
+    with pytest.raises(la.InvalidInputError, match=r"^patch 1:.*patch 0 stays integrated"):
+        vol.integrate_many([ps[0], bad])
+    assert vol.stats()["patches"] == 1
+    with pytest.raises(la.InvalidInputError, match=r"^patch 0: sigma"):
+        la.Fusion(0.08).integrate_many(ps[:2], sigma=-1.0)
+    with pytest.raises(TypeError, match=r"^patch 1: patch must be a TriMesh"):
+        la.Fusion(0.08).integrate_many([ps[0], "view.ply"])
+
+    # named patches: the callback follows each, an error names the patch by its name
+    seen: list[tuple[int, str]] = []
+    vol = la.Fusion(0.08)
+    named = [("a.ply", ps[0]), ("b.ply", ps[1]), ("c.ply", ps[2]), ("d.ply", bad)]
+    with pytest.raises(la.InvalidInputError, match=r"^d\.ply: faces\[0\]"):
+        integrate_patches(vol, named, 0.005, lambda i, n, _p, rep: seen.append((i, n)))
+    assert seen == [(0, "a.ply"), (1, "b.ply"), (2, "c.ply")] and vol.stats()["patches"] == 3
+    vol = la.Fusion(0.08)
+    with pytest.raises(TypeError, match=r"^b\.ply: a patch must be"):
+        integrate_patches(vol, [("a.ply", ps[0]), ("b.ply", 3)])
+    assert vol.stats()["patches"] == 1
+
+    # reading the next patch fails: the ones read before are integrated first
+    def source():
+        yield "a.ply", ps[0]
+        raise la.FormatError("b.ply:3: expected a number")
+
+    vol = la.Fusion(0.08)
+    with pytest.raises(la.FormatError, match=r"b\.ply:3"):
+        integrate_patches(vol, source())
+    assert vol.stats()["patches"] == 1
+
+
 def test_voxels_export_the_fused_field():
     ps = views(sdf_sphere, 14, 32, 1.15, sigma=0.005)
     vol = la.Fusion(0.08)

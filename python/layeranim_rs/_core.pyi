@@ -1,4 +1,5 @@
 # Hand-written stubs of the compiled core, checked by `mypy.stubtest` (make lint).
+from collections.abc import Iterable
 from os import PathLike
 from typing import Any, final
 
@@ -106,6 +107,11 @@ class Fusion:
         sigma: float | None = None,
         confidence: npt.NDArray[Any] | None = None,
     ) -> dict[str, int]: ...
+    def integrate_many(
+        self,
+        patches: Iterable[TriMesh | tuple[npt.NDArray[Any], npt.NDArray[Any]]],
+        sigma: float | None = None,
+    ) -> list[dict[str, int]]: ...
     def extract_mesh(
         self, min_weight: float = 0.0, min_piece_faces: int = 16, fill_pinholes: bool = True
     ) -> TriMesh: ...

@@ -37,19 +37,93 @@ def iter_patches(
     return _read_ahead(it) if read_ahead else it
 
 
-def _read_ahead(it: Iterator[Any]) -> Iterator[Any]:
-    """The items of ``it``, each next one fetched in one worker thread meanwhile."""
+def _read_ahead(it: Iterator[Any], depth: int = 2) -> Iterator[Any]:
+    """The items of ``it``, the next ``depth`` fetched in one worker thread meanwhile
+    (two: patches are integrated two at a time, see :func:`integrate_patches`)."""
+    from collections import deque
     from concurrent.futures import ThreadPoolExecutor
 
     end = object()
     with ThreadPoolExecutor(max_workers=1, thread_name_prefix="layeranim-read") as pool:
-        pending = pool.submit(next, it, end)
+        pending = deque(pool.submit(next, it, end) for _ in range(depth))
         while True:
-            item = pending.result()  # re-raises what reading raised
+            item = pending.popleft().result()  # re-raises what reading raised
             if item is end:
                 return
-            pending = pool.submit(next, it, end)
+            pending.append(pool.submit(next, it, end))
             yield item
+
+
+def integrate_patches(
+    vol: Fusion,
+    patches: Iterable[tuple[str, Patch]],
+    sigma: float | None = None,
+    callback: Callable[[int, str, Patch, dict[str, Any]], None] | None = None,
+) -> int:
+    """Integrate named patches ``(name, patch)`` into ``vol`` in order, two at a time
+    with :meth:`Fusion.integrate_many` (the same result as one at a time, faster).
+    ``callback(i, name, patch, report)`` follows each patch. Returns the count. An
+    error names the patch it concerns; the patches before it stay integrated, also
+    when reading a later patch fails."""
+    it = iter(patches)
+    n = 0
+    while True:
+        batch: list[tuple[str, Patch]] = []
+        try:
+            for _ in range(2):
+                item = next(it, None)
+                if item is None:
+                    break
+                batch.append(item)
+        except BaseException:
+            n = _integrate_batch(vol, batch, sigma, callback, n)
+            raise
+        if not batch:
+            return n
+        n = _integrate_batch(vol, batch, sigma, callback, n)
+
+
+def _integrate_batch(
+    vol: Fusion,
+    batch: list[tuple[str, Patch]],
+    sigma: float | None,
+    callback: Callable[[int, str, Patch, dict[str, Any]], None] | None,
+    n: int,
+) -> int:
+    ready: list[Patch] = []
+    failure: Exception | None = None
+    for name, p in batch:
+        try:
+            ready.append(_as_patch(p))
+        except TypeError as e:
+            failure = TypeError(f"{name}: {e}")
+            break
+    if ready:
+        try:
+            reports = vol.integrate_many(ready, sigma=sigma)
+        except Exception as e:
+            if not hasattr(e, "patch"):
+                raise
+            # the patches before the failing one are integrated: report them, name it
+            n = _reported(batch, e.reports, callback, n)
+            raise type(e)(f"{batch[e.patch][0]}: {e.reason}") from None
+        n = _reported(batch, reports, callback, n)
+    if failure is not None:
+        raise failure
+    return n
+
+
+def _reported(
+    batch: list[tuple[str, Patch]],
+    reports: list[dict[str, Any]],
+    callback: Callable[[int, str, Patch, dict[str, Any]], None] | None,
+    n: int,
+) -> int:
+    for (name, patch), rep in zip(batch, reports, strict=False):
+        if callback is not None:
+            callback(n, name, patch, rep)
+        n += 1
+    return n
 
 
 def _iter_patches(inputs: PathLike | Sequence[PathLike]) -> Iterator[tuple[str, TriMesh]]:
@@ -119,21 +193,21 @@ def fuse(
         normal_agreement=normal_agreement,
         max_hole_perimeter=max_hole_perimeter,
     )
-    source: Iterable[Any]
+    source: Iterable[tuple[str, Any]]
     if isinstance(patches, (str, os.PathLike)) or (
         isinstance(patches, (list, tuple))
         and patches
         and all(isinstance(p, (str, os.PathLike)) for p in patches)
     ):
-        source = (m for _, m in iter_patches(patches))  # type: ignore[arg-type]
+        source = iter_patches(patches)  # type: ignore[arg-type]
     else:
-        source = patches  # type: ignore[assignment]
-    n = 0
-    for i, patch in enumerate(source):
-        rep = vol.integrate(_as_patch(patch), sigma=sigma)
-        n += 1
-        if callback is not None:
-            callback(i, rep)
+        source = ((f"patch {i}", p) for i, p in enumerate(patches))  # type: ignore[union-attr]
+    n = integrate_patches(
+        vol,
+        source,
+        sigma=sigma,
+        callback=None if callback is None else lambda i, _n, _p, rep: callback(i, rep),
+    )
     if n == 0:
         raise ValueError("fuse: no patches were given")
     return vol.extract_mesh(
@@ -166,4 +240,4 @@ def decimate(
     return out
 
 
-__all__ = ["Fusion", "count_patches", "decimate", "fuse", "iter_patches"]
+__all__ = ["Fusion", "count_patches", "decimate", "fuse", "integrate_patches", "iter_patches"]

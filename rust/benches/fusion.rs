@@ -5,7 +5,7 @@
 
 use std::time::Instant;
 
-use layeranim::fusion::Fusion;
+use layeranim::fusion::{Fusion, PatchIn};
 use layeranim::math::DVec3;
 use layeranim::simplify::decimate;
 
@@ -88,6 +88,21 @@ fn main() {
     for (v, f) in &patches {
         vol.integrate(v, f, Some(sigma), None).unwrap();
     }
+    let tone = t0.elapsed().as_secs_f64();
+    let ins: Vec<PatchIn<'_>> = patches
+        .iter()
+        .map(|(v, f)| PatchIn {
+            vertices: v,
+            faces: f,
+            sigma: Some(sigma),
+            confidence: None,
+        })
+        .collect();
+    let mut vol = Fusion::new(h, None, 0.5).unwrap();
+    let t0 = Instant::now();
+    for r in vol.integrate_many(&ins) {
+        r.unwrap();
+    }
     let ti = t0.elapsed().as_secs_f64();
     let t1 = Instant::now();
     let all = vol.extract_mesh(0.0, 0, true).unwrap();
@@ -109,7 +124,11 @@ fn main() {
     println!("| step | time | throughput |");
     println!("|---|---:|---:|");
     println!(
-        "| integrate {views} views, {tris} triangles | {ti:.3} s | {:.2} M tri/s |",
+        "| integrate {views} views, {tris} triangles, one by one | {tone:.3} s | {:.2} M tri/s |",
+        tris as f64 / tone / 1e6
+    );
+    println!(
+        "| integrate_many, the same | {ti:.3} s | {:.2} M tri/s |",
         tris as f64 / ti / 1e6
     );
     println!(

@@ -95,11 +95,14 @@ def quality(vertices: np.ndarray, faces: np.ndarray, r: float, sigma: float) -> 
     )
 
 
-def run_layeranim(views: list[dict], h: float, sigma: float) -> dict[str, Any]:
+def run_layeranim(views: list[dict], h: float, sigma: float, many: bool = True) -> dict[str, Any]:
     t0 = time.perf_counter()
     vol = la.Fusion(h)
-    for v in views:
-        vol.integrate((v["points"], v["faces"]), sigma=sigma)
+    if many:
+        vol.integrate_many([(v["points"], v["faces"]) for v in views], sigma=sigma)
+    else:
+        for v in views:
+            vol.integrate((v["points"], v["faces"]), sigma=sigma)
     t1 = time.perf_counter()
     m = vol.extract_mesh()
     t2 = time.perf_counter()
@@ -235,7 +238,8 @@ def main(argv: list[str] | None = None) -> None:
     )
     print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---|")
     runs: list[tuple[str, Any]] = [
-        ("layeranim Fusion", lambda: run_layeranim(views, h, sigma)),
+        ("layeranim integrate_many", lambda: run_layeranim(views, h, sigma)),
+        ("layeranim integrate, one by one", lambda: run_layeranim(views, h, sigma, False)),
         ("Open3D VoxelBlockGrid", lambda: run_vbg(views, h, size, sigma)),
         ("Open3D Poisson", lambda: run_poisson(views)),
     ]

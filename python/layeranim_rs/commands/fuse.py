@@ -10,7 +10,7 @@ from typing import Any
 from tqdm import tqdm
 
 from layeranim_rs._core import Fusion
-from layeranim_rs.fusion import count_patches, iter_patches
+from layeranim_rs.fusion import count_patches, integrate_patches, iter_patches
 from layeranim_rs.io import save_mesh
 
 
@@ -96,11 +96,14 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     tris = 0
     with tqdm(total=total, unit="patch", disable=args.quiet) as bar:
-        for name, mesh in iter_patches(args.inputs):
+
+        def done(_i: int, name: str, mesh: Any, rep: dict[str, Any]) -> None:
+            nonlocal tris
             bar.set_postfix_str(name.rsplit("/", 1)[-1])
-            vol.integrate(mesh, sigma=args.sigma)
-            tris += mesh.n_faces
+            tris += rep["triangles"]
             bar.update()
+
+        integrate_patches(vol, iter_patches(args.inputs), sigma=args.sigma, callback=done)
     t1 = time.perf_counter()
     out = vol.extract_mesh(
         min_weight=args.min_weight,

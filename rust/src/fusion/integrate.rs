@@ -421,6 +421,32 @@ pub fn integrate_patch_with(
     patch: &Patch<'_>,
     scratch: &mut Scratch,
 ) -> Result<IntegrateReport> {
+    let c = patch_candidates(params, patch, scratch)?;
+    Ok(fuse_candidates(grid, params, c))
+}
+
+/// One patch's candidates (SPEC §3 step 1), computed without the grid: patches can
+/// be prepared side by side and then fused in order ([`fuse_candidates`]) with the
+/// same result as integrating them one after the other.
+pub struct PatchCandidates {
+    report: IntegrateReport,
+    /// per region task: its blocks' candidates (see [`TaskOut`])
+    tasks: Vec<TaskOut>,
+}
+
+impl std::fmt::Debug for PatchCandidates {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "PatchCandidates({:?})", self.report)
+    }
+}
+
+/// Validate `patch` and compute its candidates (SPEC §3 step 1) with `scratch`'s
+/// buffers. Deterministic for any thread count.
+pub fn patch_candidates(
+    params: &FusionParams,
+    patch: &Patch<'_>,
+    scratch: &mut Scratch,
+) -> Result<PatchCandidates> {
     let h = params.voxel_size;
     let dmax = params.d_max;
     validate(params, patch)?;
@@ -429,7 +455,10 @@ pub fn integrate_patch_with(
         ..Default::default()
     };
     if patch.faces.is_empty() {
-        return Ok(report);
+        return Ok(PatchCandidates {
+            report,
+            tasks: Vec::new(),
+        });
     }
     let (closed, normals, vw) = closed_patch(params, patch);
     report.hole_triangles = closed.len() - patch.faces.len();
@@ -457,16 +486,16 @@ pub fn integrate_patch_with(
         }
     }
     if glo[0] == i64::MAX {
-        return Ok(report);
+        return Ok(PatchCandidates {
+            report,
+            tasks: Vec::new(),
+        });
     }
     check_range(glo, ghi, h)?;
 
     // 2. bin triangles to regions; 3. one task per region, in key order
     let (tasks, tri_of) = bin_to_regions(boxes, glo, ghi);
-    let before = grid.len();
-    // A block is kept only if some voxel of it receives a candidate; allocate
-    // lazily: first compute candidates per task, then insert and merge.
-    let cands: Vec<TaskOut> = tasks
+    let tasks: Vec<TaskOut> = tasks
         .par_iter()
         .map_init(
             || (vec![None; REGION_VOXELS], Vec::new()),
@@ -475,10 +504,26 @@ pub fn integrate_patch_with(
             },
         )
         .collect();
-    report.visits = cands.iter().map(|c| c.1).sum();
-    report.solves = cands.iter().map(|c| c.2).sum();
-    report.candidates = cands.iter().flat_map(|c| &c.0).map(|b| b.1.len()).sum();
-    // blocks that received a candidate, inserted in task order, then key order
+    report.visits = tasks.iter().map(|c| c.1).sum();
+    report.solves = tasks.iter().map(|c| c.2).sum();
+    report.candidates = tasks.iter().flat_map(|c| &c.0).map(|b| b.1.len()).sum();
+    Ok(PatchCandidates { report, tasks })
+}
+
+/// Fuse a patch's candidates into `grid` (SPEC §3 step 2); `params` as for
+/// [`patch_candidates`].
+pub fn fuse_candidates(
+    grid: &mut SparseGrid,
+    params: &FusionParams,
+    c: PatchCandidates,
+) -> IntegrateReport {
+    let PatchCandidates {
+        mut report,
+        tasks: cands,
+    } = c;
+    let before = grid.len();
+    // A block is kept only if some voxel of it receives a candidate: blocks that
+    // received one are inserted in task order, then key order.
     let mut inserted = Vec::new();
     for (ti, c) in cands.iter().enumerate() {
         for (si, (key, _)) in c.0.iter().enumerate() {
@@ -492,7 +537,7 @@ pub fn integrate_patch_with(
     }
 
     // 4. fuse candidates into the voxels, parallel over blocks
-    let cos_max = params.cos_max;
+    let (dmax, cos_max) = (params.d_max, params.cos_max);
     grid.blocks_mut()
         .par_iter_mut()
         .enumerate()
@@ -505,7 +550,7 @@ pub fn integrate_patch_with(
                 fuse_voxel(&mut block[li as usize], c, dmax, cos_max);
             }
         });
-    Ok(report)
+    report
 }
 
 /// Prepare face `f` for the voxel loop into `slot`, and return its voxel box

@@ -11,6 +11,19 @@ pub mod pinholes;
 pub mod sparse_grid;
 
 pub use integrate::{FusionParams, IntegrateReport, Patch};
+
+/// One patch for [`Fusion::integrate_many`] (arguments as for [`Fusion::integrate`]).
+#[derive(Debug, Clone, Copy)]
+pub struct PatchIn<'a> {
+    /// positions `#V × 3`
+    pub vertices: &'a [[f32; 3]],
+    /// faces `#F × 3`, normals facing the sensor
+    pub faces: &'a [[u32; 3]],
+    /// measurement error (weight `1/σ²`)
+    pub sigma: Option<f64>,
+    /// optional per-vertex confidence `#V`
+    pub confidence: Option<&'a [f32]>,
+}
 pub use sparse_grid::{GridStats, SparseGrid};
 
 use crate::error::{Error, Result};
@@ -37,7 +50,8 @@ pub struct Fusion {
     patches: usize,
     triangles: u64,
     bounds: Option<([f64; 3], [f64; 3])>,
-    scratch: integrate::Scratch,
+    /// buffers of the two patches [`Fusion::integrate_many`] prepares side by side
+    scratch: [integrate::Scratch; 2],
 }
 
 /// Statistics of a fusion volume.
@@ -134,7 +148,68 @@ impl Fusion {
         sigma: Option<f64>,
         confidence: Option<&[f32]>,
     ) -> Result<IntegrateReport> {
-        if let Some(s) = sigma {
+        let p = PatchIn {
+            vertices,
+            faces,
+            sigma,
+            confidence,
+        };
+        let (params, patch) = self.params_for(&p)?;
+        let c = integrate::patch_candidates(&params, &patch, &mut self.scratch[0])?;
+        Ok(self.fuse_in(&params, &p, c))
+    }
+
+    /// Integrate `patches` in order, with the same result as [`Self::integrate`] on
+    /// each in turn, but faster: two consecutive patches are prepared side by side
+    /// (their candidates do not depend on the grid), then fused one after the other.
+    /// Stops at the first patch that fails: the reports of the patches integrated,
+    /// then that patch's error (the patches before it stay integrated).
+    pub fn integrate_many(&mut self, patches: &[PatchIn<'_>]) -> Vec<Result<IntegrateReport>> {
+        let mut out = Vec::with_capacity(patches.len());
+        for pair in patches.chunks(2) {
+            // (the first patch of all fixes d_max: its parameters come first)
+            let a = match self.params_for(&pair[0]) {
+                Ok(a) => a,
+                Err(e) => {
+                    out.push(Err(e));
+                    return out;
+                }
+            };
+            let b = pair.get(1).map(|p| self.params_for(p));
+            let [s0, s1] = &mut self.scratch;
+            let (ca, cb) = rayon::join(
+                || integrate::patch_candidates(&a.0, &a.1, s0),
+                || match &b {
+                    Some(Ok((params, patch))) => {
+                        Some(integrate::patch_candidates(params, patch, s1))
+                    }
+                    _ => None,
+                },
+            );
+            match ca {
+                Ok(c) => out.push(Ok(self.fuse_in(&a.0, &pair[0], c))),
+                Err(e) => {
+                    out.push(Err(e));
+                    return out;
+                }
+            }
+            match (b, cb) {
+                (Some(Ok((params, _))), Some(Ok(c))) => {
+                    out.push(Ok(self.fuse_in(&params, &pair[1], c)))
+                }
+                (Some(Err(e)), _) | (Some(Ok(_)), Some(Err(e))) => {
+                    out.push(Err(e));
+                    return out;
+                }
+                _ => {}
+            }
+        }
+        out
+    }
+
+    /// The fusion parameters and the patch for `p` (fixing `d_max` at the first).
+    fn params_for<'a>(&mut self, p: &PatchIn<'a>) -> Result<(FusionParams, Patch<'a>)> {
+        if let Some(s) = p.sigma {
             if !(s > 0.0 && s.is_finite()) {
                 return Err(Error::invalid(format!(
                     "sigma must be a positive number, got {s}"
@@ -142,6 +217,7 @@ impl Fusion {
             }
         }
         let h = self.voxel_size;
+        let sigma = p.sigma;
         let d_max = *self.d_max.get_or_insert_with(|| {
             (DEFAULT_DMAX_VOXELS * h).max(sigma.map_or(0.0, |s| DEFAULT_DMAX_SIGMAS * s))
         });
@@ -152,18 +228,26 @@ impl Fusion {
             taper: TAPER_VOXELS * h,
             max_hole: self.max_hole.unwrap_or(DEFAULT_HOLE_DMAX * d_max),
         };
-        let weight = sigma.map_or(1.0, |s| 1.0 / (s * s));
         let patch = Patch {
-            vertices,
-            faces,
-            weight,
-            confidence,
+            vertices: p.vertices,
+            faces: p.faces,
+            weight: sigma.map_or(1.0, |s| 1.0 / (s * s)),
+            confidence: p.confidence,
         };
-        let rep =
-            integrate::integrate_patch_with(&mut self.grid, &params, &patch, &mut self.scratch)?;
+        Ok((params, patch))
+    }
+
+    /// Fuse patch `p`'s candidates `c` and count the patch in the statistics.
+    fn fuse_in(
+        &mut self,
+        params: &FusionParams,
+        p: &PatchIn<'_>,
+        c: integrate::PatchCandidates,
+    ) -> IntegrateReport {
+        let rep = integrate::fuse_candidates(&mut self.grid, params, c);
         self.patches += 1;
-        self.triangles += faces.len() as u64;
-        for v in vertices {
+        self.triangles += p.faces.len() as u64;
+        for v in p.vertices {
             let (lo, hi) = self
                 .bounds
                 .get_or_insert(([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]));
@@ -172,7 +256,7 @@ impl Fusion {
                 hi[k] = hi[k].max(v[k] as f64);
             }
         }
-        Ok(rep)
+        rep
     }
 
     /// Polygonise the fused surface (SPEC §3 step 4): cubes whose eight corners all
@@ -394,6 +478,51 @@ mod tests {
             .unwrap()
             .install(fuse_sphere);
         assert_eq!(one, two);
+    }
+
+    #[test]
+    fn integrate_many_equals_one_by_one_and_stops_at_a_bad_patch() {
+        let data: Vec<_> = views()
+            .into_iter()
+            .take(5)
+            .map(|d| sphere_view(d, 32, 0.005))
+            .collect();
+        let ins: Vec<PatchIn<'_>> = data
+            .iter()
+            .map(|(v, f)| PatchIn {
+                vertices: v,
+                faces: f,
+                sigma: Some(0.005),
+                confidence: None,
+            })
+            .collect();
+        let mut one = Fusion::new(0.05, None, 0.5).unwrap();
+        let singly: Vec<_> = ins
+            .iter()
+            .map(|p| one.integrate(p.vertices, p.faces, p.sigma, None).unwrap())
+            .collect();
+        let mut many = Fusion::new(0.05, None, 0.5).unwrap();
+        let reps: Vec<_> = many
+            .integrate_many(&ins)
+            .into_iter()
+            .map(|r| r.unwrap())
+            .collect();
+        assert_eq!(reps, singly);
+        assert_eq!(many.stats(), one.stats());
+        assert_eq!(
+            many.extract_mesh(0.0, 0, true).unwrap(),
+            one.extract_mesh(0.0, 0, true).unwrap()
+        );
+        // the third patch is bad: two reports, then its error, and the rest not read
+        let bad_faces = [[0u32, 1, 1_000_000]];
+        let mut batch = ins.clone();
+        batch[2].faces = &bad_faces;
+        let mut f = Fusion::new(0.05, None, 0.5).unwrap();
+        let out = f.integrate_many(&batch);
+        assert_eq!(out.len(), 3);
+        assert!(out[..2].iter().all(|r| r.is_ok()));
+        assert!(matches!(out[2], Err(Error::IndexOutOfRange { row: 0, .. })));
+        assert_eq!(f.stats().patches, 2);
     }
 
     #[test]

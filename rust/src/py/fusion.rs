@@ -11,7 +11,7 @@ use super::arrays::{attribute, float_rows, index_rows, rows_to_py, vec_to_py, At
 use super::detach::run;
 use super::mesh::PyTriMesh;
 use crate::fusion::sparse_grid::decode_normal;
-use crate::fusion::Fusion;
+use crate::fusion::{Fusion, IntegrateReport, PatchIn};
 use crate::mesh::{Attribute, TriMesh};
 
 /// Fusion(voxel_size, d_max=None, normal_agreement=0.5, max_hole_perimeter=None): an
@@ -45,6 +45,42 @@ fn patch_data(patch: &Bound<'_, PyAny>) -> PyResult<PatchData> {
          pass layeranim_rs.TriMesh(vertices, faces) or (vertices, faces)",
         patch.get_type().name()?
     )))
+}
+
+/// A patch's integration report as a dict.
+fn report_dict<'py>(py: Python<'py>, rep: &IntegrateReport) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("triangles", rep.triangles)?;
+    d.set_item("skipped_triangles", rep.skipped_triangles)?;
+    d.set_item("candidates", rep.candidates)?;
+    d.set_item("new_blocks", rep.new_blocks)?;
+    d.set_item("visits", rep.visits)?;
+    d.set_item("solves", rep.solves)?;
+    d.set_item("hole_triangles", rep.hole_triangles)?;
+    Ok(d)
+}
+
+/// `e`, raised by patch `i` of a batch after the patches before it were integrated
+/// with `reports`, as the same exception naming the patch, with attributes `patch`
+/// (`i`), `reason` (the message of `e`) and `reports`.
+fn in_patch<'py>(
+    py: Python<'py>,
+    e: PyErr,
+    i: usize,
+    reports: Vec<Bound<'py, PyDict>>,
+) -> PyResult<PyErr> {
+    let reason = e.value(py).str()?.to_string();
+    let kept = match reports.len() {
+        0 => "no patch was integrated".to_string(),
+        1 => "patch 0 stays integrated".to_string(),
+        n => format!("patches 0–{} stay integrated", n - 1),
+    };
+    let err = PyErr::from_type(e.get_type(py), format!("patch {i}: {reason} ({kept})"));
+    let v = err.value(py);
+    v.setattr("patch", i)?;
+    v.setattr("reason", reason)?;
+    v.setattr("reports", reports)?;
+    Ok(err)
 }
 
 #[pymethods]
@@ -115,15 +151,68 @@ impl PyFusion {
             PatchData::Mesh(m) => inner.integrate(m.vertices(), m.faces(), sigma, conf.as_deref()),
             PatchData::Arrays(v, f) => inner.integrate(v, f, sigma, conf.as_deref()),
         })?;
-        let d = PyDict::new(py);
-        d.set_item("triangles", rep.triangles)?;
-        d.set_item("skipped_triangles", rep.skipped_triangles)?;
-        d.set_item("candidates", rep.candidates)?;
-        d.set_item("new_blocks", rep.new_blocks)?;
-        d.set_item("visits", rep.visits)?;
-        d.set_item("solves", rep.solves)?;
-        d.set_item("hole_triangles", rep.hole_triangles)?;
-        Ok(d)
+        report_dict(py, &rep)
+    }
+
+    /// integrate_many(patches, sigma=None) -> list[dict]
+    ///
+    /// Integrate a sequence of patches in order (each as for integrate, with its
+    /// "confidence" attribute when it is a TriMesh that has one): the same result as
+    /// integrate on each in turn, faster, since two consecutive patches are prepared
+    /// side by side. Returns one report per patch. A patch that fails raises, naming
+    /// it; the patches before it stay integrated. The exception has attributes
+    /// `patch` (its index), `reason` (the message for that patch alone) and `reports`
+    /// (those of the patches integrated).
+    #[pyo3(signature = (patches, sigma=None))]
+    fn integrate_many<'py>(
+        &mut self,
+        py: Python<'py>,
+        patches: &Bound<'py, PyAny>,
+        sigma: Option<f64>,
+    ) -> PyResult<Vec<Bound<'py, PyDict>>> {
+        let mut data = Vec::new();
+        for (i, p) in patches.try_iter()?.enumerate() {
+            let p = p?;
+            let d = match patch_data(&p) {
+                Ok(d) => d,
+                Err(e) => return Err(in_patch(py, e, i, Vec::new())?),
+            };
+            let conf = match &d {
+                PatchData::Mesh(m) => match m.attributes().get("confidence") {
+                    Some(Attribute::F32 { cols: 1, data }) => Some(data.clone()),
+                    _ => None,
+                },
+                PatchData::Arrays(..) => None,
+            };
+            data.push((d, conf));
+        }
+        let inner = &mut self.inner;
+        let reps = py.detach(|| {
+            let ins: Vec<PatchIn<'_>> = data
+                .iter()
+                .map(|(d, conf)| {
+                    let (vertices, faces) = match d {
+                        PatchData::Mesh(m) => (m.vertices(), m.faces()),
+                        PatchData::Arrays(v, f) => (&v[..], &f[..]),
+                    };
+                    PatchIn {
+                        vertices,
+                        faces,
+                        sigma,
+                        confidence: conf.as_deref(),
+                    }
+                })
+                .collect();
+            inner.integrate_many(&ins)
+        });
+        let mut out = Vec::with_capacity(reps.len());
+        for (i, rep) in reps.into_iter().enumerate() {
+            match rep {
+                Ok(rep) => out.push(report_dict(py, &rep)?),
+                Err(e) => return Err(in_patch(py, super::errors::to_py(e), i, out)?),
+            }
+        }
+        Ok(out)
     }
 
     /// extract_mesh(min_weight=0.0, min_piece_faces=16, fill_pinholes=True) -> TriMesh:
