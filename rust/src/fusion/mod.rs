@@ -292,7 +292,7 @@ impl Fusion {
                  {extent:.6} (use a voxel size well below the extent)"
             )));
         }
-        if self.grid.stats().observed_voxels == 0 {
+        if !self.grid.any_observed() {
             let why = if h > 0.5 * extent {
                 format!("voxel size {h} exceeds the data's extent {extent:.6}")
             } else {
@@ -312,7 +312,7 @@ impl Fusion {
         } else {
             Vec::new()
         };
-        let (v, f) =
+        let (mut v, mut f) =
             marching_cubes::marching_cubes_with(&self.grid, &patched, h, min_weight as f32);
         if f.is_empty() && h > 0.5 * extent {
             return Err(Error::invalid(format!(
@@ -328,8 +328,8 @@ impl Fusion {
                  min_weight"
             )));
         }
-        let mesh = TriMesh::new(v, f)?;
-        drop_small_pieces(mesh, min_piece_faces)
+        drop_small_pieces(&mut v, &mut f, min_piece_faces);
+        TriMesh::new(v, f)
     }
 
     /// Occupancy, memory and counts.
@@ -345,22 +345,45 @@ impl Fusion {
 
 /// Drop the face-connected pieces of `mesh` with fewer than `min_faces` faces, unless
 /// that would drop them all.
-fn drop_small_pieces(mesh: TriMesh, min_faces: usize) -> Result<TriMesh> {
+/// Drop the faces of the pieces (face-connected components) of `faces` with fewer than
+/// `min_faces` faces, unless every piece is that small, and the vertices only they
+/// used; in place, keeping the order of what stays.
+fn drop_small_pieces(vertices: &mut Vec<[f32; 3]>, faces: &mut Vec<[u32; 3]>, min_faces: usize) {
     if min_faces <= 1 {
-        return Ok(mesh);
+        return;
     }
-    let (pieces, piece) = crate::mesh::face_components(mesh.n_vertices(), mesh.faces());
+    let (pieces, piece) = crate::mesh::face_components(vertices.len(), faces);
     let mut size = vec![0usize; pieces];
     for &r in &piece {
         size[r as usize] += 1;
     }
     if size.iter().all(|&n| n >= min_faces) || size.iter().all(|&n| n < min_faces) {
-        return Ok(mesh);
+        return;
     }
-    let keep: Vec<usize> = (0..piece.len())
-        .filter(|&f| size[piece[f] as usize] >= min_faces)
-        .collect();
-    mesh.select_faces(&keep, None)
+    let mut used = vec![false; vertices.len()];
+    let mut kept = piece.iter().map(|&p| size[p as usize] >= min_faces);
+    faces.retain(|f| {
+        let keep = kept.next().expect("one piece per face");
+        if keep {
+            for &v in f {
+                used[v as usize] = true;
+            }
+        }
+        keep
+    });
+    let mut new_index = vec![u32::MAX; vertices.len()];
+    let mut n = 0;
+    for v in 0..vertices.len() {
+        if used[v] {
+            new_index[v] = n as u32;
+            vertices[n] = vertices[v];
+            n += 1;
+        }
+    }
+    vertices.truncate(n);
+    for f in faces.iter_mut() {
+        *f = f.map(|v| new_index[v as usize]);
+    }
 }
 
 #[cfg(test)]
@@ -574,12 +597,19 @@ mod tests {
         ] {
             f.push([a + 4, b + 4, c + 4]);
         }
-        let mesh = TriMesh::new(v, f).unwrap();
-        let kept = drop_small_pieces(mesh.clone(), 6).unwrap();
-        assert_eq!(kept.n_faces(), 8);
-        assert_eq!(kept.n_vertices(), 6);
-        assert_eq!(kept.vertices()[0], [3., 0., 0.]);
-        assert_eq!(drop_small_pieces(mesh.clone(), 100).unwrap().n_faces(), 12);
-        assert_eq!(drop_small_pieces(mesh, 0).unwrap().n_faces(), 12);
+        let dropped = |min: usize| {
+            let (mut v, mut f) = (v.clone(), f.clone());
+            drop_small_pieces(&mut v, &mut f, min);
+            (v, f)
+        };
+        // the octahedron stays, its vertices and faces in their order, renumbered
+        let (kv, kf) = dropped(6);
+        assert_eq!(kv, o.to_vec());
+        assert_eq!(
+            kf,
+            f[4..].iter().map(|t| t.map(|i| i - 4)).collect::<Vec<_>>()
+        );
+        assert_eq!(dropped(100), (v.clone(), f.clone()));
+        assert_eq!(dropped(0), (v, f));
     }
 }

@@ -204,6 +204,11 @@ impl SparseGrid {
         out
     }
 
+    /// Whether any voxel has been observed (weight > 0).
+    pub fn any_observed(&self) -> bool {
+        self.blocks.iter().any(|b| b.iter().any(|v| v.w > 0.0))
+    }
+
     /// Occupancy and memory.
     pub fn stats(&self) -> GridStats {
         let observed = self

@@ -8,6 +8,8 @@
 
 use std::collections::BTreeMap;
 
+use rayon::prelude::*;
+
 use crate::error::{Error, Result};
 use crate::math::dv;
 
@@ -79,19 +81,24 @@ pub struct TriMesh {
 }
 
 fn check_index(what: &str, rows: &[[u32; 3]], len: usize) -> Result<()> {
-    for (row, f) in rows.iter().enumerate() {
-        for &i in f {
-            if i as usize >= len {
-                return Err(Error::IndexOutOfRange {
-                    what: what.to_string(),
-                    row,
-                    index: i as u64,
-                    len,
-                });
-            }
-        }
+    // (in parallel for large meshes; the first offending row is reported)
+    let bad = rows
+        .par_iter()
+        .with_min_len(1 << 14)
+        .position_first(|f| f.iter().any(|&i| i as usize >= len));
+    match bad {
+        None => Ok(()),
+        Some(row) => Err(Error::IndexOutOfRange {
+            what: what.to_string(),
+            row,
+            index: rows[row]
+                .iter()
+                .find(|&&i| i as usize >= len)
+                .copied()
+                .unwrap_or(0) as u64,
+            len,
+        }),
     }
-    Ok(())
 }
 
 impl TriMesh {
@@ -107,13 +114,16 @@ impl TriMesh {
     /// Build from all parts and validate every array against the others.
     pub fn from_parts(parts: TriMeshParts) -> Result<Self> {
         let nv = parts.vertices.len();
-        for (row, v) in parts.vertices.iter().enumerate() {
-            if !(v[0].is_finite() && v[1].is_finite() && v[2].is_finite()) {
-                return Err(Error::NonFinite {
-                    what: "vertices".into(),
-                    row,
-                });
-            }
+        if let Some(row) = parts
+            .vertices
+            .par_iter()
+            .with_min_len(1 << 14)
+            .position_first(|v| !v.iter().all(|x| x.is_finite()))
+        {
+            return Err(Error::NonFinite {
+                what: "vertices".into(),
+                row,
+            });
         }
         check_index("faces", &parts.faces, nv)?;
         match (&parts.uvs, &parts.uv_faces) {
@@ -186,7 +196,8 @@ impl TriMesh {
         }
         let degenerate_faces = parts
             .faces
-            .iter()
+            .par_iter()
+            .with_min_len(1 << 14)
             .filter(|f| {
                 let (a, b, c) = (
                     dv(parts.vertices[f[0] as usize]),
