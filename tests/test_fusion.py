@@ -408,11 +408,57 @@ def test_conf_reader_and_quaternion_convention(tmp_path):
 
 
 def test_bunny_conf_lists_ten_scans(shared_data):
+    from layeranim_rs.fusion import count_patches
+
     conf = need(shared_data / "bunny_scans" / "bun.conf")
     scans = read_conf(conf)
     assert len(scans) == 10
     assert scans[0].path.name == "bun000.ply"
     np.testing.assert_allclose(scans[0].rotation(), np.eye(3), atol=1e-6)
+    # the folder as Stanford's download unpacks is the scan set of its .conf
+    assert count_patches(conf.parent) == count_patches(conf) == 10
+
+
+def test_a_folder_with_a_conf_is_its_aligned_scan_set(tmp_path):
+    from layeranim_rs.fusion import count_patches, iter_patches
+
+    # two scans stored in their own frames, aligned by the .conf (90° about z, shifted)
+    made = views(sdf_sphere, 2, 12, 1.15)
+    q = (0.0, 0.0, np.sin(np.pi / 4), np.cos(np.pi / 4))
+    lines = ["camera 0 0 0 0 0 0 1"]
+    for i, (p, f) in enumerate(made):
+        la.save_mesh(la.TriMesh(p, f), tmp_path / f"scan{i}.ply")
+        lines.append(f"bmesh scan{i}.ply 0.5 0 0 {' '.join(map(str, q))}")
+    (tmp_path / "set.conf").write_text("\n".join(lines) + "\n")
+    got = list(iter_patches(tmp_path, read_ahead=False))
+    want = list(iter_patches(tmp_path / "set.conf", read_ahead=False))
+    assert (
+        [n for n, _ in got]
+        == [n for n, _ in want]
+        == [
+            str(tmp_path / "scan0.ply"),
+            str(tmp_path / "scan1.ply"),
+        ]
+    )
+    for (_, a), (_, b) in zip(got, want, strict=True):
+        np.testing.assert_array_equal(a.vertices, b.vertices)
+    # moved into the world frame: p_world = R(q)ᵀ p + t, not as stored
+    assert not np.allclose(got[0][1].vertices, made[0][0])
+    assert count_patches(tmp_path) == 2
+    # a mesh beside the .conf that it does not list is left out, with a warning
+    la.save_mesh(la.TriMesh(*made[0]), tmp_path / "stray.obj")
+    with pytest.warns(UserWarning, match=r"1 mesh file\(s\) no \.conf lists.*stray\.obj"):
+        names = [n for n, _ in iter_patches(tmp_path, read_ahead=False)]
+    assert len(names) == 2 and count_patches(tmp_path) == 2
+    # a folder of plain patches is fused as it is; an empty one is an error
+    plain = tmp_path / "plain"
+    plain.mkdir()
+    la.save_mesh(la.TriMesh(*made[1]), plain / "a.obj")
+    assert [Path(n).name for n, _ in iter_patches(plain)] == ["a.obj"]
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    with pytest.raises(ValueError, match=r"no mesh file .* and no \.conf"):
+        list(iter_patches(empty))
 
 
 def _ply_loader_available() -> bool:

@@ -28,7 +28,8 @@ def iter_patches(
 ) -> Iterator[tuple[str, TriMesh]]:
     """Yield ``(name, mesh)`` for every patch named by ``inputs``: mesh files, folders
     of mesh files (sorted by name) and Stanford ``.conf`` scan sets (each scan moved
-    into the world frame).
+    into the world frame). A folder that holds a ``.conf`` is that scan set (see
+    :func:`_folder`).
 
     With ``read_ahead`` the next patch is read in a worker thread while the caller
     works on the current one (integration releases the GIL, so reading and fusing
@@ -128,15 +129,16 @@ def _reported(
 
 def _iter_patches(inputs: PathLike | Sequence[PathLike]) -> Iterator[tuple[str, TriMesh]]:
     from layeranim_rs.io.conf import load_conf
-    from layeranim_rs.io.registry import load_mesh, mesh_formats
+    from layeranim_rs.io.registry import load_mesh
 
     items = [inputs] if isinstance(inputs, (str, os.PathLike)) else list(inputs)
     for item in items:
         p = Path(item)
         if p.is_dir():
-            files = sorted(f for f in p.iterdir() if f.suffix.lower() in mesh_formats())
-            if not files:
-                raise ValueError(f"{p}: folder holds no mesh file ({', '.join(mesh_formats())})")
+            confs, files = _folder(p)
+            for c in confs:
+                for scan, mesh in load_conf(c):
+                    yield str(scan.path), mesh
             for f in files:
                 yield str(f), load_mesh(f)
         elif p.suffix.lower() == ".conf":
@@ -146,17 +148,50 @@ def _iter_patches(inputs: PathLike | Sequence[PathLike]) -> Iterator[tuple[str, 
             yield str(p), load_mesh(p)
 
 
+def _folder(p: Path, warn: bool = True) -> tuple[list[Path], list[Path]]:
+    """A folder's patches: its ``.conf`` scan sets (sorted by name), whose scans are
+    aligned by them — as Stanford's downloads unpack, the scans beside their
+    ``.conf`` — or, when it holds none, its mesh files (sorted by name). Mesh files
+    beside a ``.conf`` that lists none of them are left out, with a warning: their
+    alignment is unknown."""
+    import warnings
+
+    from layeranim_rs.io.conf import read_conf
+    from layeranim_rs.io.registry import mesh_formats
+
+    entries = sorted(p.iterdir())
+    confs = [f for f in entries if f.suffix.lower() == ".conf" and f.is_file()]
+    meshes = [f for f in entries if f.suffix.lower() in mesh_formats() and f.is_file()]
+    if confs:
+        listed = {s.path.resolve() for c in confs for s in read_conf(c)}
+        left = [f.name for f in meshes if f.resolve() not in listed]
+        if left and warn:
+            names = ", ".join(left[:5]) + (f" and {len(left) - 5} more" if len(left) > 5 else "")
+            warnings.warn(
+                f"{p}: fusing the scans of {', '.join(c.name for c in confs)}; "
+                f"{len(left)} mesh file(s) no .conf lists are left out ({names}): "
+                "name them as inputs to fuse them as they are",
+                stacklevel=3,
+            )
+        return confs, []
+    if not meshes:
+        raise ValueError(
+            f"{p}: folder holds no mesh file ({', '.join(mesh_formats())}) and no .conf"
+        )
+    return [], meshes
+
+
 def count_patches(inputs: PathLike | Sequence[PathLike]) -> int:
     """How many patches :func:`iter_patches` will yield (without reading meshes)."""
     from layeranim_rs.io.conf import read_conf
-    from layeranim_rs.io.registry import mesh_formats
 
     items = [inputs] if isinstance(inputs, (str, os.PathLike)) else list(inputs)
     n = 0
     for item in items:
         p = Path(item)
         if p.is_dir():
-            n += sum(1 for f in p.iterdir() if f.suffix.lower() in mesh_formats())
+            confs, files = _folder(p, warn=False)
+            n += sum(len(read_conf(c)) for c in confs) + len(files)
         elif p.suffix.lower() == ".conf":
             n += len(read_conf(p))
         else:
