@@ -70,6 +70,14 @@ fn view(
 }
 
 fn main() {
+    // `-- --views N`: integrate only the first N views, once, and stop (for
+    // instruction counts: `RAYON_NUM_THREADS=1 valgrind --tool=callgrind …`)
+    let args: Vec<String> = std::env::args().collect();
+    let only = args
+        .iter()
+        .position(|a| a == "--views")
+        .and_then(|i| args.get(i + 1))
+        .map(|n| n.parse::<usize>().expect("--views takes a count"));
     let (size, views) = (1.0, 20);
     let sigma = 0.005 * size;
     let h = size / 256.0;
@@ -82,6 +90,14 @@ fn main() {
             view(eye, 0.5 * size, 320, 240, sigma, i as u64)
         })
         .collect();
+    if let Some(n) = only {
+        let mut vol = Fusion::new(h, None, 0.5).unwrap();
+        for (v, f) in &patches[..n.min(views)] {
+            vol.integrate(v, f, Some(sigma), None).unwrap();
+        }
+        println!("{} voxels observed", vol.stats().grid.observed_voxels);
+        return;
+    }
     let tris: usize = patches.iter().map(|p| p.1.len()).sum();
     let mut vol = Fusion::new(h, None, 0.5).unwrap();
     let t0 = Instant::now();

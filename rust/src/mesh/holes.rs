@@ -47,13 +47,29 @@ pub fn small_hole_fills(
         .with_min_len(4096)
         .flat_map_iter(|a| {
             let cs = vf.corners(a);
-            let mut e: Vec<(u32, u32)> = cs
+            // the corners' next and previous vertices, once (on the stack: a vertex
+            // has few corners)
+            let k = cs.len();
+            let (mut small, mut big) = ([0u32; 32], Vec::new());
+            let buf: &mut [u32] = if k <= 16 {
+                &mut small[..2 * k]
+            } else {
+                big.resize(2 * k, 0);
+                &mut big
+            };
+            let (nexts, prevs) = buf.split_at_mut(k);
+            for (i, &c) in cs.iter().enumerate() {
+                nexts[i] = next(c);
+                prevs[i] = prev(c);
+            }
+            let (nexts, prevs) = (&*nexts, &*prevs);
+            let mut e: Vec<(u32, u32)> = nexts
                 .iter()
-                .map(|&c| next(c))
+                .copied()
                 .filter(|&b| {
                     b as usize != a
-                        && cs.iter().filter(|&&o| next(o) == b).count() == 1
-                        && !cs.iter().any(|&o| prev(o) == b)
+                        && nexts.iter().filter(|&&o| o == b).count() == 1
+                        && !prevs.contains(&b)
                 })
                 .map(|b| (a as u32, b))
                 .collect();
