@@ -66,12 +66,15 @@ fn corner_contributions(vertices: &[[f32; 3]], faces: &[[u32; 3]]) -> Vec<[f64; 
                 return;
             }
             let n = n / l;
-            for k in 0..3 {
-                let e1 = q[(k + 1) % 3] - q[k];
-                let e2 = q[(k + 2) % 3] - q[k];
-                // |e1 × e2| is twice the area at every corner: l
-                let angle = l.atan2(e1.dot(e2));
-                let w = n * angle;
+            // |e1 × e2| is twice the area at every corner: l; the angles sum to π, so
+            // the third is what the first two leave (one atan2 fewer)
+            let angle = |k: usize| l.atan2((q[(k + 1) % 3] - q[k]).dot(q[(k + 2) % 3] - q[k]));
+            let (a0, a1) = (angle(0), angle(1));
+            for (k, a) in [a0, a1, (std::f64::consts::PI - a0 - a1).max(0.0)]
+                .into_iter()
+                .enumerate()
+            {
+                let w = n * a;
                 dst[k] = [w.x, w.y, w.z];
             }
         });
@@ -135,6 +138,33 @@ pub fn vertex_normals_into(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn corner_weights_are_the_interior_angles() {
+        // the third angle is π minus the other two: the same as its own atan2
+        let mut s = 0x2545_f491_4f6c_dd1du64;
+        let mut r = || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 11) as f32 / (1u64 << 53) as f32 - 0.5
+        };
+        let v: Vec<[f32; 3]> = (0..300).map(|_| [r(), r(), r()]).collect();
+        let f: Vec<[u32; 3]> = (0..100).map(|i| [3 * i, 3 * i + 1, 3 * i + 2]).collect();
+        let c = corner_contributions(&v, &f);
+        for (fi, t) in f.iter().enumerate() {
+            let q = t.map(|i| p(&v, i));
+            for k in 0..3 {
+                let (e1, e2) = (q[(k + 1) % 3] - q[k], q[(k + 2) % 3] - q[k]);
+                let angle = e1.cross(e2).length().atan2(e1.dot(e2));
+                let w = DVec3::from_array(c[3 * fi + k]).length();
+                assert!(
+                    (w - angle).abs() < 1e-12,
+                    "face {fi} corner {k}: {w} vs {angle}"
+                );
+            }
+        }
+    }
 
     #[test]
     fn cube_corner_normal_is_the_diagonal() {
