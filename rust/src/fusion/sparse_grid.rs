@@ -55,10 +55,17 @@ pub fn encode_normal(n: DVec3) -> [i16; 2] {
         x = (1.0 - oy.abs()) * if ox >= 0.0 { 1.0 } else { -1.0 };
         y = (1.0 - ox.abs()) * if oy >= 0.0 { 1.0 } else { -1.0 };
     }
-    [
-        (x * 32767.0).round().clamp(-32767.0, 32767.0) as i16,
-        (y * 32767.0).round().clamp(-32767.0, 32767.0) as i16,
-    ]
+    [snorm16(x), snorm16(y)]
+}
+
+/// `round(v · 32767)` (halves away from zero, as `f64::round`) clamped to ±32767, for
+/// finite `v`; inline (`f64::round` is a libm call on baseline x86-64).
+#[inline]
+fn snorm16(v: f64) -> i16 {
+    let v = (v * 32767.0).clamp(-32767.0, 32767.0);
+    let t = v as i64; // towards zero; v − t is exact
+    let f = v - t as f64;
+    (t + (f >= 0.5) as i64 - (f <= -0.5) as i64) as i16
 }
 
 /// Decode [`encode_normal`] (unit length).
@@ -267,6 +274,34 @@ mod tests {
         ] {
             let back = decode_normal(encode_normal(n));
             assert!((back - n).length() < 1e-4, "{n} {back}");
+        }
+    }
+
+    #[test]
+    fn snorm16_rounds_like_f64_round() {
+        let want = |v: f64| (v * 32767.0).round().clamp(-32767.0, 32767.0) as i16;
+        let mut vs = vec![
+            0.0,
+            -0.0,
+            1.0,
+            -1.0,
+            1.5,
+            -1.5,
+            0.5 / 32767.0,
+            -0.5 / 32767.0,
+        ];
+        for k in -40..40 {
+            // halves and their neighbours
+            let h = (k as f64 + 0.5) / 32767.0;
+            vs.extend([
+                h,
+                f64::from_bits(h.to_bits() + 1),
+                f64::from_bits(h.to_bits() - 1),
+            ]);
+        }
+        vs.extend((0..2000).map(|i| ((i as f64) * 0.7548776662).sin()));
+        for v in vs {
+            assert_eq!(snorm16(v), want(v), "{v:e}");
         }
     }
 
