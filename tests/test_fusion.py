@@ -271,7 +271,8 @@ def test_integrate_many_equals_one_by_one_and_names_the_patch_that_fails():
     one = la.Fusion(0.08)
     singly = [one.integrate(p, sigma=0.005) for p in ps]
     many = la.Fusion(0.08)
-    assert many.integrate_many(ps, sigma=0.005) == singly
+    # any iterable, a generator too (taken two at a time, never held whole)
+    assert many.integrate_many((p for p in ps), sigma=0.005) == singly
     assert many.d_max == one.d_max and many.stats() == one.stats()
     a, b = one.extract_mesh(), many.extract_mesh()
     assert a.vertices.tobytes() == b.vertices.tobytes() and a.faces.tobytes() == b.faces.tobytes()
@@ -292,8 +293,10 @@ def test_integrate_many_equals_one_by_one_and_names_the_patch_that_fails():
     assert vol.stats()["patches"] == 1
     with pytest.raises(la.InvalidInputError, match=r"^patch 0: sigma"):
         la.Fusion(0.08).integrate_many(ps[:2], sigma=-1.0)
-    with pytest.raises(TypeError, match=r"^patch 1: patch must be a TriMesh"):
-        la.Fusion(0.08).integrate_many([ps[0], "view.ply"])
+    vol = la.Fusion(0.08)
+    with pytest.raises(TypeError, match=r"^patch 1: patch must be a TriMesh.*patch 0 stays"):
+        vol.integrate_many([ps[0], "view.ply"])
+    assert vol.stats()["patches"] == 1
 
     # named patches: the callback follows each, an error names the patch by its name
     seen: list[tuple[int, str]] = []

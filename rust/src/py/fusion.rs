@@ -47,6 +47,58 @@ fn patch_data(patch: &Bound<'_, PyAny>) -> PyResult<PatchData> {
     )))
 }
 
+impl PyFusion {
+    /// Integrate the patches of `pair` (emptied) with `Fusion::integrate_many`,
+    /// appending their reports to `out`; an error names the patch by its index in the
+    /// whole sequence (`out.len()` before it).
+    fn integrate_pair<'py>(
+        &mut self,
+        py: Python<'py>,
+        pair: &mut Vec<(PatchData, Option<Vec<f32>>)>,
+        sigma: Option<f64>,
+        out: &mut Vec<Bound<'py, PyDict>>,
+    ) -> PyResult<()> {
+        if pair.is_empty() {
+            return Ok(());
+        }
+        let inner = &mut self.inner;
+        let data = std::mem::take(pair);
+        let reps = py.detach(|| {
+            let ins: Vec<PatchIn<'_>> = data
+                .iter()
+                .map(|(d, conf)| {
+                    let (vertices, faces) = match d {
+                        PatchData::Mesh(m) => (m.vertices(), m.faces()),
+                        PatchData::Arrays(v, f) => (&v[..], &f[..]),
+                    };
+                    PatchIn {
+                        vertices,
+                        faces,
+                        sigma,
+                        confidence: conf.as_deref(),
+                    }
+                })
+                .collect();
+            inner.integrate_many(&ins)
+        });
+        for rep in reps {
+            match rep {
+                Ok(rep) => out.push(report_dict(py, &rep)?),
+                Err(e) => {
+                    let i = out.len();
+                    return Err(in_patch(
+                        py,
+                        super::errors::to_py(e),
+                        i,
+                        std::mem::take(out),
+                    )?);
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
 /// A patch's integration report as a dict.
 fn report_dict<'py>(py: Python<'py>, rep: &IntegrateReport) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
@@ -159,7 +211,8 @@ impl PyFusion {
     /// Integrate a sequence of patches in order (each as for integrate, with its
     /// "confidence" attribute when it is a TriMesh that has one): the same result as
     /// integrate on each in turn, faster, since two consecutive patches are prepared
-    /// side by side. Returns one report per patch. A patch that fails raises, naming
+    /// side by side (any iterable, a generator too: it is taken two patches at a
+    /// time, never held whole). Returns one report per patch. A patch that fails raises, naming
     /// it; the patches before it stay integrated. The exception has attributes
     /// `patch` (its index), `reason` (the message for that patch alone) and `reports`
     /// (those of the patches integrated).
@@ -170,12 +223,18 @@ impl PyFusion {
         patches: &Bound<'py, PyAny>,
         sigma: Option<f64>,
     ) -> PyResult<Vec<Bound<'py, PyDict>>> {
-        let mut data = Vec::new();
+        // two at a time (what Fusion::integrate_many prepares side by side), so a long
+        // sequence or a generator is never held in memory whole
+        let mut out = Vec::new();
+        let mut pair: Vec<(PatchData, Option<Vec<f32>>)> = Vec::with_capacity(2);
         for (i, p) in patches.try_iter()?.enumerate() {
-            let p = p?;
-            let d = match patch_data(&p) {
+            let d = match p.and_then(|p| patch_data(&p)) {
                 Ok(d) => d,
-                Err(e) => return Err(in_patch(py, e, i, Vec::new())?),
+                Err(e) => {
+                    // what came before is integrated first
+                    self.integrate_pair(py, &mut pair, sigma, &mut out)?;
+                    return Err(in_patch(py, e, i, out)?);
+                }
             };
             let conf = match &d {
                 PatchData::Mesh(m) => match m.attributes().get("confidence") {
@@ -184,34 +243,12 @@ impl PyFusion {
                 },
                 PatchData::Arrays(..) => None,
             };
-            data.push((d, conf));
-        }
-        let inner = &mut self.inner;
-        let reps = py.detach(|| {
-            let ins: Vec<PatchIn<'_>> = data
-                .iter()
-                .map(|(d, conf)| {
-                    let (vertices, faces) = match d {
-                        PatchData::Mesh(m) => (m.vertices(), m.faces()),
-                        PatchData::Arrays(v, f) => (&v[..], &f[..]),
-                    };
-                    PatchIn {
-                        vertices,
-                        faces,
-                        sigma,
-                        confidence: conf.as_deref(),
-                    }
-                })
-                .collect();
-            inner.integrate_many(&ins)
-        });
-        let mut out = Vec::with_capacity(reps.len());
-        for (i, rep) in reps.into_iter().enumerate() {
-            match rep {
-                Ok(rep) => out.push(report_dict(py, &rep)?),
-                Err(e) => return Err(in_patch(py, super::errors::to_py(e), i, out)?),
+            pair.push((d, conf));
+            if pair.len() == 2 {
+                self.integrate_pair(py, &mut pair, sigma, &mut out)?;
             }
         }
+        self.integrate_pair(py, &mut pair, sigma, &mut out)?;
         Ok(out)
     }
 
