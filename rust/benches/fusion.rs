@@ -70,8 +70,9 @@ fn view(
 }
 
 fn main() {
-    // `-- --views N`: integrate only the first N views, once, and stop (for
-    // instruction counts: `RAYON_NUM_THREADS=1 valgrind --tool=callgrind …`)
+    // `-- --views N`: integrate only the first N views, once (with integrate_many),
+    // print the time, and stop (for A/B timings, and for instruction counts:
+    // `RAYON_NUM_THREADS=1 valgrind --tool=callgrind …`)
     let args: Vec<String> = std::env::args().collect();
     let only = args
         .iter()
@@ -91,11 +92,28 @@ fn main() {
         })
         .collect();
     if let Some(n) = only {
+        let ins: Vec<PatchIn<'_>> = patches[..n.min(views)]
+            .iter()
+            .map(|(v, f)| PatchIn {
+                vertices: v,
+                faces: f,
+                sigma: Some(sigma),
+                confidence: None,
+            })
+            .collect();
+        let tris: usize = patches[..n.min(views)].iter().map(|p| p.1.len()).sum();
         let mut vol = Fusion::new(h, None, 0.5).unwrap();
-        for (v, f) in &patches[..n.min(views)] {
-            vol.integrate(v, f, Some(sigma), None).unwrap();
+        let t0 = Instant::now();
+        for r in vol.integrate_many(&ins) {
+            r.unwrap();
         }
-        println!("{} voxels observed", vol.stats().grid.observed_voxels);
+        let t = t0.elapsed().as_secs_f64();
+        println!(
+            "{} views, {tris} triangles integrated in {t:.3} s ({:.2} M tri/s); {} voxels observed",
+            ins.len(),
+            tris as f64 / t / 1e6,
+            vol.stats().grid.observed_voxels
+        );
         return;
     }
     let tris: usize = patches.iter().map(|p| p.1.len()).sum();

@@ -757,7 +757,7 @@ fn region_candidates(
         best[li] = Some(Cand {
             d: c.d,
             w: w.max(0.0),
-            n: n / nl,
+            n: n * (1.0 / nl),
         });
     };
     for &t in tris {

@@ -47,6 +47,8 @@ pub struct NvTriangle {
     pub k: [f64; 3],
     /// `|e1|₁ + |e2|₁`: the triangle's size for the round-trip tolerance
     pub size: f64,
+    /// `|n0|²`
+    pub n0n0: f64,
 }
 
 /// A point's coordinates in one triangle's normal volume: `P = α(V_a + d N_a) +
@@ -90,6 +92,7 @@ impl NvTriangle {
             n2,
             k: [na.dot(n0), na.dot(n1), na.dot(n2)],
             size: e1.abs().element_sum() + e2.abs().element_sum(),
+            n0n0: n0.length_squared(),
         }
     }
 
@@ -120,9 +123,9 @@ impl NvTriangle {
         self.barycentric_and_fold(p, d).map(|(a, b, _)| (a, b))
     }
 
-    /// [`Self::barycentric_at`] and `n(d)·n0 / |n0|²` (1 for parallel normals, → 0 as
+    /// [`Self::barycentric_at`] and `n(d)·n0` (`|n0|²` for parallel normals, → 0 as
     /// `T(d)` collapses).
-    #[inline]
+    #[inline(always)]
     fn barycentric_and_fold(&self, p: DVec3, d: f64) -> Option<(f64, f64, f64)> {
         let n = self.n0 + self.n1 * d + self.n2 * (d * d);
         let along = n.dot(self.n0);
@@ -138,9 +141,10 @@ impl NvTriangle {
         let ac = self.e2 + self.f2 * d;
         let ap = p - a;
         // P = A + β AB + γ AC (in the plane)
-        let beta = ap.cross(ac).dot(n) / nn;
-        let gamma = ab.cross(ap).dot(n) / nn;
-        Some((1.0 - beta - gamma, beta, along / self.n0.length_squared()))
+        let inv = 1.0 / nn;
+        let beta = ap.cross(ac).dot(n) * inv;
+        let gamma = ab.cross(ap).dot(n) * inv;
+        Some((1.0 - beta - gamma, beta, along))
     }
 
     /// Map `p` into this triangle's normal volume within `|d| ≤ window`: the valid
@@ -199,7 +203,7 @@ impl NvTriangle {
         // P lies in the plane of T(d) to the root's precision and is given back to
         // rounding: no need to check.
         let tol = 1e-9 * (self.size + (p - self.va).abs().element_sum());
-        (fold >= 0.25 || (self.point(c) - p).length_squared() <= tol * tol).then_some(c)
+        (fold >= 0.25 * self.n0n0 || (self.point(c) - p).length_squared() <= tol * tol).then_some(c)
     }
 }
 
@@ -267,12 +271,10 @@ fn polish(c: [f64; 4], mut lo: f64, mut hi: f64, mut glo: f64, start: f64) -> f6
         let step = (nx - x).abs();
         // after a Newton step, quadratic convergence: the next step would be about
         // |g''/2g'|·step²; stop when that (×4) is below the tolerance too
-        let next = if newton {
-            4.0 * (c[2] + 3.0 * c[3] * nx).abs() / dg.abs() * step * step
-        } else {
-            f64::INFINITY
-        };
-        if step <= tol || next <= tol || step <= 4.0 * f64::EPSILON * x.abs() || hi - lo == 0.0 {
+        // (as `next·|g'| ≤ tol·|g'|`, without a division)
+        let next_ok =
+            newton && 4.0 * (c[2] + 3.0 * c[3] * nx).abs() * step * step <= tol * dg.abs();
+        if step <= tol || next_ok || step <= 4.0 * f64::EPSILON * x.abs() || hi - lo == 0.0 {
             return nx;
         }
         if nx == lo || nx == hi {
