@@ -330,6 +330,9 @@ def test_bad_files_name_file_and_position(tmp_path):
     # not a number, wrong number of values on a line
     msg = _bad(tmp_path, "word.ply", ASCII_TRI.replace("0 1 0\n", "0 one 0\n").encode())
     assert "line 13" in msg and "'one'" in msg
+    for word in ["0x1A", "1,5", "1e", "--1"]:
+        msg = _bad(tmp_path, "word2.ply", ASCII_TRI.replace("0 1 0\n", f"0 1 {word}\n").encode())
+        assert "line 13" in msg and repr(word) in msg
     msg = _bad(tmp_path, "short.ply", ASCII_TRI.replace("0 1 0\n", "0 1\n").encode())
     assert "line 13" in msg
     # no end_header

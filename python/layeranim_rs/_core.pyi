@@ -207,6 +207,9 @@ def obj_load(path: str | PathLike[str]) -> tuple[TriMesh, list[str]]: ...
 def obj_dumps(
     mesh: TriMesh, mtl_name: str | None = None, texture: str | None = None
 ) -> tuple[str, str | None]: ...
+def parse_ascii_numbers(
+    data: bytes, start: int = 0
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.uint32], tuple[int, int] | None]: ...
 def polygonise(
     field: npt.NDArray[np.float32],
     origin: tuple[float, float, float] | list[float],

@@ -1,6 +1,6 @@
 """Mesh I/O and normals against trimesh, measured in the same run.
 
-Rows: loading a binary PLY and an OBJ of 1M triangles (generated in a temporary
+Rows: loading a binary PLY, an ascii PLY and an OBJ of 1M triangles (generated in a temporary
 folder) and the vertex normals of a mesh of 1M vertices. trimesh is optional (``pip install
 trimesh``); without it the peer column says so. Best of a few repetitions.
 """
@@ -55,6 +55,13 @@ def main() -> None:
         if trimesh is not None:
             peer = best(lambda: trimesh.load(path, process=False, force="mesh"))
         rows.append((f"load binary PLY, {big.n_faces:,} triangles", ours, peer))
+        path = Path(tmp) / "big.ascii.ply"
+        save_mesh(big, path, encoding="ascii")
+        ours = best(lambda: load_mesh(path), repeat=2)
+        peer = None
+        if trimesh is not None:
+            peer = best(lambda: trimesh.load(path, process=False, force="mesh"), repeat=2)
+        rows.append((f"load ascii PLY, {big.n_faces:,} triangles", ours, peer))
         path = Path(tmp) / "big.obj"
         save_mesh(big, path)
         ours = best(lambda: load_mesh(path), repeat=2)
@@ -87,6 +94,6 @@ def main() -> None:
         print("\n(trimesh is not installed: `pip install trimesh` for the peer column)")
     else:
         print(
-            "\n(best of 3 (OBJ: 2) in one process; both compute angle-weighted normals; trimesh "
+            "\n(best of 3 (ascii PLY, OBJ: 2) in one process; both compute angle-weighted normals; trimesh "
             "loads with process=False and uses scipy.sparse when installed)"
         )

@@ -28,7 +28,7 @@ from typing import Any, BinaryIO
 import numpy as np
 import numpy.typing as npt
 
-from layeranim_rs._core import FormatError, TriMesh, triangulate_range_grid
+from layeranim_rs._core import FormatError, TriMesh, parse_ascii_numbers, triangulate_range_grid
 from layeranim_rs.io.atomic import atomic_open
 from layeranim_rs.io.notes import FormatWarning
 
@@ -255,38 +255,18 @@ def _integral(path: Path, el: _Element, p: _Prop, first: int, col: Any) -> None:
 
 
 def _read_ascii(path: Path, data: bytes, h: _Header) -> list[_Data]:
-    body = data[h.data_start :]
-    arr = np.frombuffer(body, np.uint8)
-    space = (arr == 32) | (arr == 9) | (arr == 13) | (arr == 10) | (arr == 11) | (arr == 12)
-    newline = np.flatnonzero(arr == 10)
-    nlines = len(newline) + 1
-    line_start = np.concatenate(([0], newline + 1)).astype(np.int64)
-    # token starts: a non-space byte at the start or after a space
-    tstart = ~space
-    tstart[1:] &= space[:-1]
-    tpos = np.flatnonzero(tstart)
-    per_line = np.diff(np.searchsorted(tpos, np.concatenate((line_start, [len(arr) + 1]))))
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        try:
-            tokens = np.fromstring(body, dtype=np.float64, sep=" ") if len(tpos) else np.zeros(0)
-        except (DeprecationWarning, ValueError):
-            tokens = None
-    if tokens is None or len(tokens) != len(tpos):
-        # find the first token that is not a number
-        for i in range(nlines):
-            a = int(line_start[i])
-            b = int(newline[i]) if i < len(newline) else len(body)
-            for tok in body[a:b].split():
-                try:
-                    float(tok)
-                except ValueError:
-                    raise _fail(
-                        path,
-                        f"line {h.lines + 1 + i}",
-                        f"{tok.decode('latin-1')!r} is not a number",
-                    ) from None
-        raise _fail(path, "body", "could not read the numbers")  # pragma: no cover
+    # every token as a float64 and the token count of every line, parsed in Rust
+    tokens, counts, bad = parse_ascii_numbers(data, h.data_start)
+    if bad is not None:
+        at = h.data_start + bad[0]
+        line = h.lines + 1 + data.count(b"\n", h.data_start, at)
+        raise _fail(
+            path,
+            f"line {line}",
+            f"{data[at : at + bad[1]].decode('latin-1')!r} is not a number",
+        )
+    per_line = counts.astype(np.int64)
+    nlines = len(per_line)
     token_line_start = np.concatenate(([0], np.cumsum(per_line))).astype(np.int64)
     out: list[_Data] = []
     line = 0

@@ -53,6 +53,7 @@ mod _core {
         m.add_function(wrap_pyfunction!(super::implicit::polygonise, m)?)?;
         m.add_function(wrap_pyfunction!(super::io::obj_load, m)?)?;
         m.add_function(wrap_pyfunction!(super::io::obj_dumps, m)?)?;
+        m.add_function(wrap_pyfunction!(super::io::parse_ascii_numbers, m)?)?;
         m.add_function(wrap_pyfunction!(super::skeleton::euler_to_quat, m)?)?;
         m.add_function(wrap_pyfunction!(super::skeleton::quat_to_euler, m)?)?;
         m.add_function(wrap_pyfunction!(super::skeleton::two_bone_ik, m)?)?;
