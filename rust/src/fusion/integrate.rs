@@ -25,8 +25,6 @@
 //!
 //! The result depends only on the order of the patches, never on the thread count.
 
-use std::cmp::Ordering;
-
 use rayon::prelude::*;
 
 use super::sparse_grid::{
@@ -770,12 +768,14 @@ fn region_candidates(
         let nf = rows.nf as usize;
         let (s0, s1) = (1e-9 * h, p.reach);
         let (kl0, kh0) = (lo[k] as f64, hi[k] as f64);
+        // (exclusive ranges below: RangeInclusive's iterator is slower in hot loops)
+        let hj1 = hi[j] + 1;
         // each row at x_i (and x_j = 0), for the inside (slack s0) and the margins (s1)
         let at = |r: &[f64; 4], xif: f64| {
             let v = r[0] + r[1] * xif;
             [v + r[3] * s0, v + r[3] * s1]
         };
-        for xi in lo[i]..=hi[i] {
+        for xi in lo[i]..hi[i] + 1 {
             let xif = xi as f64;
             let up: [[f64; 2]; ROWS] = std::array::from_fn(|c| at(&rows.up[c], xif));
             let low: [[f64; 2]; ROWS] = std::array::from_fn(|c| at(&rows.low[c], xif));
@@ -784,7 +784,7 @@ fn region_candidates(
                 free[c] = at(&rows.free[c], xif);
             }
             let mut seen = false;
-            for xj in lo[j]..=hi[j] {
+            for xj in lo[j]..hj1 {
                 let xjf = xj as f64;
                 // the prism along this column as x_k ranges: [a0, b0] inside,
                 // [a1, b1] with the margins (min/max without NaN handling: finite)
@@ -808,7 +808,9 @@ fn region_candidates(
                         b1 = f64::NEG_INFINITY;
                     }
                 }
-                if !matches!(a1.partial_cmp(&b1), Some(Ordering::Less | Ordering::Equal)) {
+                // (not a1 ≤ b1: empty, or NaN)
+                #[allow(clippy::neg_cmp_op_on_partial_ord)]
+                if !(a1 <= b1) {
                     // the column ranges of a convex prism: past its far side
                     if seen && nf == 0 && b1 < a1 - 1.0 {
                         break;
@@ -821,7 +823,7 @@ fn region_candidates(
                 let mut x = [0i64; 3];
                 x[i] = xi - base[i];
                 x[j] = xj - base[j];
-                for xk in kl..=kh {
+                for xk in kl..kh + 1 {
                     x[k] = xk - base[k];
                     let li = region_index(x[0], x[1], x[2]);
                     let xkf = xk as f64;

@@ -173,6 +173,11 @@ impl NvTriangle {
                 return self.valid_root(p, polish(c, -w, w, glo, start.clamp(-w, w)), eps);
             }
         }
+        self.map_general(p, c, w, eps)
+    }
+
+    /// [`Self::map`] by all the real roots of the cubic `c` of `p` in the window.
+    fn map_general(&self, p: DVec3, c: [f64; 4], w: f64, eps: f64) -> Option<NvCoord> {
         let mut roots = [0.0f64; 3];
         let n = real_roots_in(c, -w, w, &mut roots);
         let mut best: Option<NvCoord> = None;
@@ -434,5 +439,51 @@ mod tests {
             assert!(got.d.abs() <= want.d.abs() + 1e-12);
         }
         assert!(tested > 1000, "only {tested} cases");
+    }
+
+    #[test]
+    fn the_fast_path_agrees_with_all_roots() {
+        // strongly varying normals (general cubics) and points inside and around the
+        // normal volume: the monotone fast path finds the root all roots give
+        let mut s = 0x0fed_cba9_8765_4321u64;
+        let mut rnd = || {
+            s = s.wrapping_add(0x9e37_79b9_7f4a_7c15);
+            let mut z = s;
+            z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+            ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let (mut found, mut general) = (0, 0);
+        for case in 0..20000 {
+            let mut v = || DVec3::new(rnd(), rnd(), rnd());
+            let (va, vb, vc) = (v(), v(), v());
+            let n0 = (vb - va).cross(vc - va).normalize();
+            let spread = [0.05, 0.5, 1.5][case % 3];
+            let mut tilt = || (n0 + (DVec3::new(rnd(), rnd(), rnd()) - 0.5) * spread).normalize();
+            let t = NvTriangle::new(va, vb, vc, tilt(), tilt(), tilt());
+            let p = (va + vb + vc) / 3.0 + (DVec3::new(rnd(), rnd(), rnd()) - 0.5) * 0.8;
+            let w = 0.05 + rnd();
+            let c = t.cubic(p);
+            let fast = t.map(p, w, 1e-9);
+            let all = t.map_general(p, c, w, 1e-9);
+            match (fast, all) {
+                (None, None) => {}
+                (Some(a), Some(b)) => {
+                    found += 1;
+                    let tol = 1e-9 * (1.0 + b.d.abs());
+                    assert!((a.d - b.d).abs() <= tol, "{case}: {a:?} vs {b:?}");
+                    assert!((a.alpha - b.alpha).abs() < 1e-6 && (a.beta - b.beta).abs() < 1e-6);
+                }
+                _ => panic!("{case}: fast {fast:?}, all roots {all:?}"),
+            }
+            if c[1].abs() <= (2.0 * c[2].abs() + 3.0 * c[3].abs() * w) * w {
+                general += 1;
+            }
+        }
+        // both paths are exercised
+        assert!(
+            found > 2000 && general > 2000 && general < 18000,
+            "{found} mappings, {general} general"
+        );
     }
 }
