@@ -7,30 +7,18 @@ use std::time::Instant;
 
 use layeranim::fusion::{Fusion, PatchIn};
 use layeranim::math::DVec3;
+use layeranim::sensor::rng::splitmix64;
 use layeranim::simplify::decimate;
 
 /// A `w × h` pinhole range view of the sphere (centre 0, radius r) from `eye`, with
 /// Gaussian noise σ along the ray (Box–Muller on a splitmix stream).
-fn view(
-    eye: DVec3,
-    r: f64,
-    w: usize,
-    h: usize,
-    sigma: f64,
-    seed: u64,
-) -> (Vec<[f32; 3]>, Vec<[u32; 3]>) {
+fn view(eye: DVec3, r: f64, w: usize, h: usize, sigma: f64, seed: u64) -> View {
     let fwd = (-eye).normalize();
     let right = fwd.any_orthonormal_vector();
     let up = right.cross(fwd);
     let f = 1.2 * w as f64 / 2.0 / (r / eye.length()).asin().tan() / 1.25;
     let mut s = seed;
-    let mut rnd = || {
-        s = s.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = s;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-    };
+    let mut rnd = || (splitmix64(&mut s) >> 11) as f64 / (1u64 << 53) as f64;
     let mut idx = vec![u32::MAX; w * h];
     let mut pts = Vec::new();
     for y in 0..h {
@@ -69,6 +57,22 @@ fn view(
     (pts, faces)
 }
 
+/// One view: its points and triangles.
+type View = (Vec<[f32; 3]>, Vec<[u32; 3]>);
+
+/// The views as `integrate_many`'s input.
+fn patch_ins(patches: &[View], sigma: f64) -> Vec<PatchIn<'_>> {
+    patches
+        .iter()
+        .map(|(v, f)| PatchIn {
+            vertices: v,
+            faces: f,
+            sigma: Some(sigma),
+            confidence: None,
+        })
+        .collect()
+}
+
 fn main() {
     // `-- --views N`: integrate only the first N views, once (with integrate_many),
     // print the time, and stop (for A/B timings, and for instruction counts:
@@ -92,15 +96,7 @@ fn main() {
         })
         .collect();
     if let Some(n) = only {
-        let ins: Vec<PatchIn<'_>> = patches[..n.min(views)]
-            .iter()
-            .map(|(v, f)| PatchIn {
-                vertices: v,
-                faces: f,
-                sigma: Some(sigma),
-                confidence: None,
-            })
-            .collect();
+        let ins = patch_ins(&patches[..n.min(views)], sigma);
         let tris: usize = patches[..n.min(views)].iter().map(|p| p.1.len()).sum();
         let mut vol = Fusion::new(h, None, 0.5).unwrap();
         let t0 = Instant::now();
@@ -123,15 +119,7 @@ fn main() {
         vol.integrate(v, f, Some(sigma), None).unwrap();
     }
     let tone = t0.elapsed().as_secs_f64();
-    let ins: Vec<PatchIn<'_>> = patches
-        .iter()
-        .map(|(v, f)| PatchIn {
-            vertices: v,
-            faces: f,
-            sigma: Some(sigma),
-            confidence: None,
-        })
-        .collect();
+    let ins = patch_ins(&patches, sigma);
     let mut vol = Fusion::new(h, None, 0.5).unwrap();
     let t0 = Instant::now();
     for r in vol.integrate_many(&ins) {

@@ -345,6 +345,11 @@ pub fn real_roots_in(c: [f64; 4], lo: f64, hi: f64, out: &mut [f64; 3]) -> usize
 mod tests {
     use super::*;
 
+    /// A reproducible stream of uniform numbers in [0, 1) (SplitMix64).
+    fn uniform(mut state: u64) -> impl FnMut() -> f64 {
+        move || (crate::sensor::rng::splitmix64(&mut state) >> 11) as f64 / (1u64 << 53) as f64
+    }
+
     fn roots(c: [f64; 4], lo: f64, hi: f64) -> Vec<f64> {
         let mut o = [0.0; 3];
         let n = real_roots_in(c, lo, hi, &mut o);
@@ -401,15 +406,7 @@ mod tests {
 
     #[test]
     fn random_points_round_trip() {
-        // splitmix64 for a reproducible stream
-        let mut s = 0x1234_5678_9abc_def0u64;
-        let mut rnd = || {
-            s = s.wrapping_add(0x9e37_79b9_7f4a_7c15);
-            let mut z = s;
-            z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-            z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-            ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rnd = uniform(0x1234_5678_9abc_def0u64);
         let mut tested = 0;
         for _ in 0..4000 {
             let mut v = || DVec3::new(rnd(), rnd(), rnd());
@@ -445,14 +442,7 @@ mod tests {
     fn the_fast_path_agrees_with_all_roots() {
         // strongly varying normals (general cubics) and points inside and around the
         // normal volume: the monotone fast path finds the root all roots give
-        let mut s = 0x0fed_cba9_8765_4321u64;
-        let mut rnd = || {
-            s = s.wrapping_add(0x9e37_79b9_7f4a_7c15);
-            let mut z = s;
-            z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-            z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-            ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rnd = uniform(0x0fed_cba9_8765_4321u64);
         let (mut found, mut general) = (0, 0);
         for case in 0..20000 {
             let mut v = || DVec3::new(rnd(), rnd(), rnd());
