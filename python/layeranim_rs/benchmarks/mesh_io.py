@@ -94,6 +94,6 @@ def main() -> None:
         print("\n(trimesh is not installed: `pip install trimesh` for the peer column)")
     else:
         print(
-            "\n(best of 3 (ascii PLY, OBJ: 2) in one process; both compute angle-weighted normals; trimesh "
-            "loads with process=False and uses scipy.sparse when installed)"
+            "\n(best of 3 (ascii PLY, OBJ: 2) in one process; both compute angle-weighted "
+            "normals; trimesh loads with process=False and uses scipy.sparse when installed)"
         )
