@@ -365,4 +365,4 @@ def test_bad_save_options(tmp_path):
     with pytest.raises(ValueError, match="encoding"):
         save_mesh(rich_mesh(), tmp_path / "x.ply", encoding="binary")
     assert not (tmp_path / "x.ply").exists()
-    assert la.io.mesh_formats() == [".obj", ".ply"]
+    assert la.io.mesh_formats() == [".obj", ".ply", ".stl"]

@@ -21,7 +21,8 @@ def register(sub: Any) -> None:
         description=(
             "Geometric fusion (normal volumes on a sparse voxel grid, SPEC §3) of "
             "overlapping mesh patches into one watertight-where-observed mesh. INPUT is a "
-            "mesh file, a folder of patch meshes, or a Stanford .conf scan set; a folder "
+            "mesh file (.ply, .obj, .stl), a folder of patch meshes, or a Stanford .conf "
+            "scan set; a folder "
             "holding a .conf (as Stanford's downloads unpack) is that scan set, aligned "
             "by it. Patch normals must face the sensor."
         ),

@@ -14,6 +14,7 @@ from layeranim_rs._core import TriMesh
 _MESH_FORMATS: dict[str, str] = {
     ".ply": "layeranim_rs.io.ply",
     ".obj": "layeranim_rs.io.obj",
+    ".stl": "layeranim_rs.io.stl",
 }
 
 

@@ -297,7 +297,10 @@ impl Fusion {
                 format!("voxel size {h} exceeds the data's extent {extent:.6}")
             } else {
                 "the patches may have no triangles, or only zero-weight ones (every \
-                 vertex on a patch boundary)"
+                 vertex on a patch boundary: a triangle soup, whose triangles share no \
+                 vertices, is all boundary — weld it first, e.g. \
+                 layeranim_rs.io.stl.weld(vertices[faces].reshape(-1, 3)); STL files \
+                 are welded when read)"
                     .to_string()
             };
             return Err(Error::invalid(format!(
