@@ -141,6 +141,8 @@ def test_bad_files_name_file_and_position(tmp_path):
     nan[2, 1, 0] = np.nan
     msg = _bad(tmp_path, "nan.stl", _binary(nan))
     assert "triangle 2" in msg and f"byte {84 + 100}" in msg and "not finite" in msg
+    msg = _bad(tmp_path, "nan.ascii.stl", _ascii(nan).encode())
+    assert "line 16" in msg and "facet 2" in msg and "not finite" in msg
 
 
 def test_a_triangle_soup_cannot_fuse_unwelded_but_can_welded(tmp_path):

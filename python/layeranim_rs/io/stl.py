@@ -55,10 +55,9 @@ def load(path: str | os.PathLike[str], **options: Any) -> TriMesh:
     if not data:
         raise _fail(path, "byte 0", "the file is empty")
     corners = _read_binary(path, data) if _is_binary(data) else _read_ascii(path, data)
-    if not np.isfinite(corners).all():
+    if not np.isfinite(corners).all():  # (binary; the ascii reader names the line)
         i = int(np.flatnonzero(~np.isfinite(corners).all(axis=(1, 2)))[0])
-        where = f"triangle {i}" + (f" (byte {84 + 50 * i})" if _is_binary(data) else "")
-        raise _fail(path, where, "a corner coordinate is not finite")
+        raise _fail(path, f"triangle {i} (byte {84 + 50 * i})", "a corner coordinate is not finite")
     vertices, faces = weld(corners.reshape(-1, 3))
     return TriMesh(vertices, faces)
 
@@ -143,7 +142,16 @@ def _read_ascii(path: Path, data: bytes) -> npt.NDArray[np.float32]:
                         f"facet {f}: {table[f, col].decode('latin-1')!r} is not a number",
                     ) from None
         raise _fail(path, "body", "could not read the numbers")  # pragma: no cover
-    return values.reshape(n, len(_NUMBERS))[:, 3:].reshape(n, 3, 3).astype(np.float32)
+    corners = values.reshape(n, len(_NUMBERS))[:, 3:].reshape(n, 3, 3).astype(np.float32)
+    bad_facets = np.flatnonzero(~np.isfinite(corners).all(axis=(1, 2)))
+    if len(bad_facets):
+        f = int(bad_facets[0])
+        raise _fail(
+            path,
+            f"line {_line_of_token(blanked, f * width)}",
+            f"facet {f}: a corner coordinate is not finite",
+        )
+    return corners
 
 
 def _blank_solid_lines(data: bytes) -> bytes:
