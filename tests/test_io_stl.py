@@ -120,6 +120,9 @@ def test_bad_files_name_file_and_position(tmp_path):
     assert "84-byte header" in _bad(tmp_path, "short.stl", b"\0" * 40)
     msg = _bad(tmp_path, "trunc.stl", _binary(corners)[:-7])
     assert "byte 80" in msg and "4 triangles" in msg and "284 bytes" in msg
+    # the same cut short, with a header that starts with 'solid'
+    msg = _bad(tmp_path, "trunc2.stl", _binary(corners, b"solid binary")[:-7])
+    assert "byte 80" in msg and "284 bytes" in msg
     text = _ascii(corners)
     lines = text.split("\n")
     # a misspelt keyword: the first facet's endloop, line 7

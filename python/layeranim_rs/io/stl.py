@@ -11,7 +11,8 @@ outside).
 Binary: an 80-byte header, a little-endian ``uint32`` triangle count, then 50 bytes
 per triangle (normal, three corners as ``float32``, a 2-byte attribute). A file is
 read as binary when its size is exactly what its count needs, else as ascii when it
-starts with ``solid`` (binary headers may start with ``solid`` too). Ascii: one or
+starts with ``solid`` and holds no NUL byte (binary headers may start with ``solid``
+too). Ascii: one or
 more ``solid NAME … endsolid NAME`` blocks of ``facet normal nx ny nz / outer loop /
 vertex x y z`` ×3 ``/ endloop / endfacet``. Errors name the file and the byte
 (binary) or line (ascii) and say what was expected.
@@ -67,7 +68,9 @@ def _is_binary(data: bytes) -> bool:
         (count,) = struct.unpack_from("<I", data, 80)
         if len(data) == 84 + 50 * count:
             return True
-    return data.lstrip()[:5].lower() != b"solid"
+    # ascii STL is text: a NUL byte means binary (e.g. a truncated one whose header
+    # starts with 'solid')
+    return data[:4096].lstrip()[:5].lower() != b"solid" or b"\0" in data
 
 
 def _read_binary(path: Path, data: bytes) -> npt.NDArray[np.float32]:
@@ -123,7 +126,7 @@ def _read_ascii(path: Path, data: bytes) -> npt.NDArray[np.float32]:
             f, col = n, len(tokens) - n * width
         word = _FACET[col]
         expect = repr(word.decode()) if word is not None else "a number"
-        got = repr(tokens[bad_at].decode("latin-1")) if bad_at < len(tokens) else "the end"
+        got = repr(tokens[bad_at][:40].decode("latin-1")) if bad_at < len(tokens) else "the end"
         raise _fail(
             path,
             f"line {_line_of_token(blanked, bad_at)}",
