@@ -101,29 +101,30 @@ def _read_ascii(path: Path, data: bytes) -> npt.NDArray[np.float32]:
     tokens = blanked.split()
     width = len(_FACET)
     n = len(tokens) // width
-    table = np.array(tokens[: n * width], dtype=bytes).reshape(n, width)
+    whole = n * width
     bad_at = None  # token index of the first keyword out of place
     for col, word in _KEYWORDS.items():
-        wrong = np.flatnonzero(table[:, col] != word) if n else []
-        if len(wrong):  # (keywords in other cases are rare: only those are lowered)
-            wrong = wrong[np.char.lower(table[wrong, col]) != word]
-        if len(wrong):
-            k = int(wrong[0]) * width + col
-            bad_at = k if bad_at is None else min(bad_at, k)
+        column = tokens[col:whole:width]
+        if column.count(word) != len(column):  # (other cases are rare: a Python loop)
+            for f, tok in enumerate(column):
+                if tok != word and tok.lower() != word:
+                    k = f * width + col
+                    bad_at = k if bad_at is None else min(bad_at, k)
+                    break
     if bad_at is None:
         # the tokens after the last whole facet: a facet cut short
-        for col, tok in enumerate(tokens[n * width :]):
+        for col, tok in enumerate(tokens[whole:]):
             word = _FACET[col]
             if word is not None and tok.lower() != word:
-                bad_at = n * width + col
+                bad_at = whole + col
                 break
         else:
-            if len(tokens) > n * width:
+            if len(tokens) > whole:
                 bad_at = len(tokens)
     if bad_at is not None:
         f, col = divmod(bad_at, width)
         if bad_at == len(tokens):
-            f, col = n, len(tokens) - n * width
+            f, col = n, len(tokens) - whole
         word = _FACET[col]
         expect = repr(word.decode()) if word is not None else "a number"
         got = repr(tokens[bad_at][:40].decode("latin-1")) if bad_at < len(tokens) else "the end"
@@ -132,20 +133,25 @@ def _read_ascii(path: Path, data: bytes) -> npt.NDArray[np.float32]:
             f"line {_line_of_token(blanked, bad_at)}",
             f"facet {f}: expected {expect}, got {got}",
         )
-    values, _, bad = parse_ascii_numbers(b" ".join(table[:, _NUMBERS].ravel().tolist()))
-    if bad is not None:
-        for f in range(n):
-            for col in _NUMBERS:
-                try:
-                    float(table[f, col])
-                except ValueError:
-                    raise _fail(
-                        path,
-                        f"line {_line_of_token(blanked, f * width + col)}",
-                        f"facet {f}: {table[f, col].decode('latin-1')!r} is not a number",
-                    ) from None
-        raise _fail(path, "body", "could not read the numbers")  # pragma: no cover
-    corners = values.reshape(n, len(_NUMBERS))[:, 3:].reshape(n, 3, 3).astype(np.float32)
+    # each number column (normal, then the corners) parsed in Rust; the first bad
+    # number (lowest facet, then column) is reported
+    columns = []
+    first_bad: tuple[int, int] | None = None
+    for col in _NUMBERS:
+        text = b" ".join(tokens[col:whole:width])
+        values, _, bad = parse_ascii_numbers(text)
+        if bad is not None:
+            at = (text.count(b" ", 0, bad[0]), col)
+            first_bad = at if first_bad is None else min(first_bad, at)
+        columns.append(values)
+    if first_bad is not None:
+        f, col = first_bad
+        raise _fail(
+            path,
+            f"line {_line_of_token(blanked, f * width + col)}",
+            f"facet {f}: {tokens[f * width + col][:40].decode('latin-1')!r} is not a number",
+        )
+    corners = np.stack(columns[3:], axis=1).reshape(n, 3, 3).astype(np.float32)
     bad_facets = np.flatnonzero(~np.isfinite(corners).all(axis=(1, 2)))
     if len(bad_facets):
         f = int(bad_facets[0])
@@ -242,12 +248,11 @@ def save(
         else:
             out.write(b"solid layeranim\n")
             rows = np.concatenate([n, corners.reshape(-1, 9)], axis=1)
+            g = "{:.9g}"  # 9 significant digits give every float32 back exactly
             fmt = (
-                "facet normal {} {} {}\n outer loop\n  vertex {} {} {}\n  vertex {} {} {}\n"
-                "  vertex {} {} {}\n endloop\nendfacet\n"
+                f"facet normal {g} {g} {g}\n outer loop\n  vertex {g} {g} {g}\n"
+                f"  vertex {g} {g} {g}\n  vertex {g} {g} {g}\n endloop\nendfacet\n"
             )
-            # each float32 as the shortest text of its exact (float64) value: the
-            # file reads back to the same values
             for r in rows.tolist():
                 out.write(fmt.format(*r).encode())
             out.write(b"endsolid layeranim\n")
