@@ -1,7 +1,8 @@
 """Mesh I/O and normals against trimesh, measured in the same run.
 
-Rows: loading a binary PLY, an ascii PLY and an OBJ of 1M triangles (generated in a temporary
-folder) and the vertex normals of a mesh of 1M vertices. trimesh is optional (``pip install
+Rows: loading a binary PLY, an ascii PLY, binary and ascii STL and an OBJ of 1M
+triangles (generated in a temporary folder) and the vertex normals of a mesh of 1M
+vertices. trimesh is optional (``pip install
 trimesh``); without it the peer column says so. Best of a few repetitions.
 """
 
@@ -62,6 +63,15 @@ def main() -> None:
         if trimesh is not None:
             peer = best(lambda: trimesh.load(path, process=False, force="mesh"), repeat=2)
         rows.append((f"load ascii PLY, {big.n_faces:,} triangles", ours, peer))
+        for enc in ["binary", "ascii"]:
+            path = Path(tmp) / f"big.{enc}.stl"
+            save_mesh(big, path, encoding=enc)
+            ours = best(lambda p=path: load_mesh(p), repeat=2)
+            peer = None
+            if trimesh is not None:
+                # trimesh merges vertices by default, as load_mesh welds STL corners
+                peer = best(lambda p=path: trimesh.load(p, force="mesh"), repeat=2)
+            rows.append((f"load {enc} STL + weld, {big.n_faces:,} triangles", ours, peer))
         path = Path(tmp) / "big.obj"
         save_mesh(big, path)
         ours = best(lambda: load_mesh(path), repeat=2)
@@ -94,6 +104,7 @@ def main() -> None:
         print("\n(trimesh is not installed: `pip install trimesh` for the peer column)")
     else:
         print(
-            "\n(best of 3 (ascii PLY, OBJ: 2) in one process; both compute angle-weighted "
-            "normals; trimesh loads with process=False and uses scipy.sparse when installed)"
+            "\n(best of 3 (ascii PLY, STL, OBJ: 2) in one process; both compute angle-weighted "
+            "normals; trimesh loads with process=False (STL: with its default vertex merge, "
+            "as load_mesh welds) and uses scipy.sparse when installed)"
         )
