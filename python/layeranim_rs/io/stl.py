@@ -56,9 +56,6 @@ def load(path: str | os.PathLike[str], **options: Any) -> TriMesh:
     if not data:
         raise _fail(path, "byte 0", "the file is empty")
     corners = _read_binary(path, data) if _is_binary(data) else _read_ascii(path, data)
-    if not np.isfinite(corners).all():  # (binary; the ascii reader names the line)
-        i = int(np.flatnonzero(~np.isfinite(corners).all(axis=(1, 2)))[0])
-        raise _fail(path, f"triangle {i} (byte {84 + 50 * i})", "a corner coordinate is not finite")
     vertices, faces = weld(corners.reshape(-1, 3))
     return TriMesh(vertices, faces)
 
@@ -91,7 +88,12 @@ def _read_binary(path: Path, data: bytes) -> npt.NDArray[np.float32]:
             f"{need:,} bytes; the file has {len(data):,} (truncated, or not a binary STL)",
         )
     rec = np.frombuffer(data, _RECORD, count=count, offset=84)
-    return np.ascontiguousarray(rec["v"], dtype=np.float32)
+    corners = np.ascontiguousarray(rec["v"], dtype=np.float32)
+    bad = np.flatnonzero(~np.isfinite(corners).all(axis=(1, 2)))
+    if len(bad):
+        i = int(bad[0])
+        raise _fail(path, f"triangle {i} (byte {84 + 50 * i})", "a corner coordinate is not finite")
+    return corners
 
 
 def _read_ascii(path: Path, data: bytes) -> npt.NDArray[np.float32]:
@@ -114,8 +116,8 @@ def _read_ascii(path: Path, data: bytes) -> npt.NDArray[np.float32]:
     if bad_at is None:
         # the tokens after the last whole facet: a facet cut short
         for col, tok in enumerate(tokens[whole:]):
-            word = _FACET[col]
-            if word is not None and tok.lower() != word:
+            want = _FACET[col]
+            if want is not None and tok.lower() != want:
                 bad_at = whole + col
                 break
         else:
@@ -123,10 +125,8 @@ def _read_ascii(path: Path, data: bytes) -> npt.NDArray[np.float32]:
                 bad_at = len(tokens)
     if bad_at is not None:
         f, col = divmod(bad_at, width)
-        if bad_at == len(tokens):
-            f, col = n, len(tokens) - whole
-        word = _FACET[col]
-        expect = repr(word.decode()) if word is not None else "a number"
+        want = _FACET[col]
+        expect = repr(want.decode()) if want is not None else "a number"
         got = repr(tokens[bad_at][:40].decode("latin-1")) if bad_at < len(tokens) else "the end"
         raise _fail(
             path,
@@ -230,12 +230,7 @@ def save(
     v = np.asarray(mesh.vertices, np.float32)
     f = np.asarray(mesh.faces, np.int64)
     corners = v[f]  # (F, 3, 3)
-    n = np.cross(
-        corners[:, 1].astype(np.float64) - corners[:, 0],
-        corners[:, 2].astype(np.float64) - corners[:, 0],
-    )
-    length = np.linalg.norm(n, axis=1, keepdims=True)
-    n = np.divide(n, length, out=np.zeros_like(n), where=length > 0).astype(np.float32)
+    n = mesh.face_normals()  # unit, zero for degenerate faces
     out: BinaryIO
     with atomic_open(path) as out:
         if encoding == "binary":
