@@ -372,6 +372,85 @@ def test_bad_input_is_explained():
         la.decimate(la.TriMesh(pts, faces))
 
 
+def test_memory_is_checked_before_a_patch_is_integrated():
+    pts, faces = views(sdf_sphere, 2, 48, 1.15, sigma=0.005)[0]
+    # the estimate: the voxels of the patch's envelope, area · 2 d_max / h³, against
+    # the candidates the patch really gives (a smooth patch: about as many)
+    vol = la.Fusion(0.05)
+    est = vol.memory_estimate((pts, faces))
+    rep = vol.integrate((pts, faces))
+    assert 0.8 * rep["candidates"] <= est["voxels"] <= 2.5 * rep["candidates"]
+    assert est["bytes"] > est["voxels"] * 40
+    # a voxel size far too small for the budget is refused before anything is
+    # allocated, naming the voxel size that fits; the volume is left as it was
+    budget = 50e6
+    vol = la.Fusion(0.0005, max_memory=budget)
+    assert vol.max_memory == budget
+    with pytest.raises(la.InvalidInputError, match="voxel size of at least") as e:
+        vol.integrate((pts, faces))
+    assert "memory limit of 50.0 MB" in str(e.value)
+    assert vol.stats()["patches"] == 0 and vol.stats()["blocks"] == 0
+    fits = float(str(e.value).split("at least ")[1].split(" ")[0])
+    assert 0.0005 < fits < 0.05
+    vol = la.Fusion(fits, max_memory=budget)
+    assert vol.memory_estimate((pts, faces))["bytes"] <= budget
+    vol.integrate((pts, faces))
+    # integrate_many counts the two patches it prepares side by side, and names the one
+    # that does not fit; the patches before it stay integrated
+    one = vol.memory_estimate((pts, faces))["bytes"]
+    vol = la.Fusion(fits, max_memory=1.5 * one)
+    with pytest.raises(la.InvalidInputError, match=r"patch 1: .*beside") as e:
+        vol.integrate_many([(pts, faces), (pts, faces)])
+    assert e.value.patch == 1
+    # the default is what the system has available; inf turns the check off
+    assert la.Fusion(0.05).max_memory is None
+    la.Fusion(0.05, max_memory=float("inf")).integrate((pts, faces))
+    for bad in (0.0, -1.0, float("nan")):
+        with pytest.raises(la.InvalidInputError, match="max_memory"):
+            la.Fusion(0.05, max_memory=bad)
+
+
+def test_duplicate_faces_are_left_out():
+    # copies of faces (as some exporters and merged soups hold), some reversed: kept,
+    # their edges would be non-manifold, taken for boundaries, and tapered away
+    vs = views(sdf_sphere, 6, 32, 1.15, sigma=0.005)
+    rng = np.random.default_rng(3)
+    copied = []
+    for p, f in vs:
+        pick = rng.choice(len(f), len(f) // 5, replace=False)
+        extra = f[pick].copy()
+        extra[::2] = extra[::2, ::-1]
+        extra[1::2] = np.roll(extra[1::2], 1, axis=1)
+        copied.append((p, np.concatenate([f, extra])))
+    plain, dup = la.Fusion(0.08), la.Fusion(0.08)
+    reps = dup.integrate_many(copied)
+    plain.integrate_many([(p, f) for p, f in vs])
+    assert [r["duplicate_faces"] for r in reps] == [len(f) // 5 for _, f in vs]
+    # the first of equal faces is kept: the same faces, the same bytes
+    a, b = plain.extract_mesh(), dup.extract_mesh()
+    assert a.topology()["watertight"]
+    assert np.array_equal(a.faces, b.faces) and np.array_equal(a.vertices, b.vertices)
+    # wherever the copies are
+    p, f = copied[0]
+    shuffled = f[rng.permutation(len(f))]
+    assert la.Fusion(0.08).integrate((p, shuffled))["duplicate_faces"] == reps[0]["duplicate_faces"]
+    assert la.Fusion(0.08).integrate(vs[0])["duplicate_faces"] == 0
+
+
+def test_cli_memory_sizes():
+    import argparse
+
+    from layeranim_rs.commands.fuse import memory_size
+
+    assert memory_size("8G") == 8 * 2**30
+    assert memory_size("512m") == 512 * 2**20
+    assert memory_size("3e9") == 3e9
+    assert memory_size("inf") == float("inf")
+    for bad in ("8GB", "-1G", "0", "lots", "G", "nan"):
+        with pytest.raises(argparse.ArgumentTypeError):
+            memory_size(bad)
+
+
 def test_decimate_keeps_open_boundaries():
     pts, faces = views(sdf_sphere, 1, 40, 1.15, sigma=0.0)[0]
     m = la.TriMesh(pts, faces)

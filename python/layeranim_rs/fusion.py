@@ -210,6 +210,7 @@ def fuse(
     callback: Callable[[int, dict[str, Any]], None] | None = None,
     fill_pinholes: bool = True,
     max_hole_perimeter: float | None = None,
+    max_memory: float | None = None,
 ) -> TriMesh:
     """Fuse overlapping patches into one mesh in one call.
 
@@ -220,6 +221,9 @@ def fuse(
     ``min_weight``, ``min_piece_faces`` and ``fill_pinholes`` are passed to
     ``Fusion.extract_mesh``. ``max_hole_perimeter`` (default ``4·d_max``; ``0``: none)
     is passed to ``Fusion``: each patch's holes up to that perimeter are closed first.
+    ``max_memory`` (bytes; default: what the system has available, ``inf``: no check)
+    is passed to ``Fusion``: a patch that would not fit is refused before anything of
+    it is allocated, and the error names the voxel size that would fit.
     ``callback(i, report)`` is called after each patch.
     """
     vol = Fusion(
@@ -227,6 +231,7 @@ def fuse(
         d_max=d_max,
         normal_agreement=normal_agreement,
         max_hole_perimeter=max_hole_perimeter,
+        max_memory=max_memory,
     )
     source: Iterable[tuple[str, Any]]
     if isinstance(patches, (str, os.PathLike)) or (

@@ -77,8 +77,43 @@ def register(sub: Any) -> None:
         "surface around them instead of tapering it away (default: 4 × d_max; 0 keeps "
         "every hole open)",
     )
+    p.add_argument(
+        "--max-memory",
+        type=memory_size,
+        default=None,
+        metavar="SIZE",
+        help="refuse, before allocating, a patch whose fusion would take more than SIZE "
+        "in all, e.g. 8G, 512M or 3e9 (bytes; K, M, G, T are powers of 1024; 'inf': no "
+        "check). Default: the memory the system has available, checked before each "
+        "patch (Linux). The message says which voxel size would fit",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(run=run)
+
+
+_UNITS = {"": 1, "K": 2**10, "M": 2**20, "G": 2**30, "T": 2**40}
+
+
+def memory_size(text: str) -> float:
+    """``8G``, ``512M``, ``3e9`` or ``inf`` as bytes (for ``--max-memory``)."""
+    t = text.strip()
+    if t.lower() in ("inf", "none", "off"):
+        return float("inf")
+    unit = t[-1:].upper() if t[-1:].isalpha() else ""
+    if t.upper().endswith(("IB", "B")) and len(t) > 1:
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: write the size as a number with K, M, G or T (e.g. 8G), or 'inf'"
+        )
+    try:
+        value = float(t[: len(t) - len(unit)] if unit else t)
+    except ValueError:
+        value = float("nan")
+    if unit not in _UNITS or not value > 0:
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not a memory size: expected a positive number of bytes with an "
+            "optional K, M, G or T (powers of 1024), e.g. 8G, or 'inf'"
+        )
+    return value * _UNITS[unit]
 
 
 def run(args: argparse.Namespace) -> int:
@@ -93,6 +128,7 @@ def run(args: argparse.Namespace) -> int:
         d_max=args.d_max,
         normal_agreement=args.normal_agreement,
         max_hole_perimeter=args.max_hole_perimeter,
+        max_memory=args.max_memory,
     )
     total = count_patches(args.inputs)
     t0 = time.perf_counter()

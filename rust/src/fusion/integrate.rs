@@ -28,7 +28,7 @@
 use rayon::prelude::*;
 
 use super::sparse_grid::{
-    block_key, check_range, decode_normal, encode_normal, SparseGrid, Voxel, BLOCK,
+    block_key, check_range, decode_normal, encode_normal, SparseGrid, Voxel, BLOCK, BLOCK_VOXELS,
 };
 use crate::error::{Error, Result};
 use crate::geometry::normal_volume::NvTriangle;
@@ -83,6 +83,8 @@ pub struct IntegrateReport {
     pub solves: usize,
     /// triangles added to close the patch's small holes
     pub hole_triangles: usize,
+    /// faces left out as copies of an earlier face of the patch (same three vertices)
+    pub duplicate_faces: usize,
 }
 
 /// Per-vertex taper `#V`: 0 on boundary vertices (those of an edge with one face, or
@@ -300,47 +302,108 @@ fn validate(params: &FusionParams, patch: &Patch<'_>) -> Result<()> {
 /// A patch's faces with its holes closed, its vertex normals and weights.
 type ClosedPatch<'a> = (std::borrow::Cow<'a, [[u32; 3]]>, Vec<[f32; 3]>, Vec<f64>);
 
-/// The patch's faces with its small holes closed, and their vertex normals and
-/// weights (see [`closed_faces`], [`normals_and_weights`]).
-fn closed_patch<'a>(params: &FusionParams, patch: &Patch<'a>) -> ClosedPatch<'a> {
-    let (faces, vf) = closed_faces(params, patch);
+/// The patch's faces without duplicates and with its small holes closed, and their
+/// vertex normals and weights (see [`duplicate_faces`], [`closed_faces`],
+/// [`normals_and_weights`]); and how many duplicate faces were left out.
+fn closed_patch<'a>(params: &FusionParams, patch: &Patch<'a>) -> (ClosedPatch<'a>, usize) {
+    let (vs, fs) = (patch.vertices, patch.faces);
+    let vf = VertexFaces::new(vs.len(), fs);
+    let (closed, non_manifold) = closed_from(params, patch, fs.into(), vf);
+    if !non_manifold {
+        return (closed, 0);
+    }
+    // duplicate faces make their edges non-manifold: only then look for them
+    let dup = duplicate_faces(fs, &VertexFaces::new(vs.len(), fs));
+    if dup.is_empty() {
+        return (closed, 0);
+    }
+    let mut keep = vec![true; fs.len()];
+    for &d in &dup {
+        keep[d] = false;
+    }
+    let kept: Vec<[u32; 3]> = fs
+        .iter()
+        .zip(&keep)
+        .filter(|f| *f.1)
+        .map(|f| *f.0)
+        .collect();
+    let vf = VertexFaces::new(vs.len(), &kept);
+    (closed_from(params, patch, kept.into(), vf).0, dup.len())
+}
+
+/// [`closed_patch`] of `patch` with faces `fs` (vertex→corner table `vf`), and
+/// whether some edge of the closed faces has more than two faces.
+fn closed_from<'a>(
+    params: &FusionParams,
+    patch: &Patch<'a>,
+    fs: std::borrow::Cow<'a, [[u32; 3]]>,
+    vf: VertexFaces,
+) -> (ClosedPatch<'a>, bool) {
+    let (faces, vf) = closed_faces(params, patch.vertices, fs, vf);
     let closed = Patch {
         faces: &faces,
         ..*patch
     };
-    let (normals, vw) = normals_and_weights(params, &closed, vf);
-    (faces, normals, vw)
+    let (normals, vw, non_manifold) = normals_and_weights(params, &closed, vf);
+    ((faces, normals, vw), non_manifold)
 }
 
-/// The patch's faces with its small holes closed (see [`small_hole_fills`]).
-/// With the vertex→corner table of the faces returned, when it was built.
+/// The faces (ascending) that repeat an earlier face's three vertices, in either
+/// orientation. Exported meshes and merged soups sometimes hold such copies; kept,
+/// every edge of a copied face has three or more faces, is taken for a boundary,
+/// and its weight tapers away. `vf`: the faces' vertex→corner table.
+fn duplicate_faces(fs: &[[u32; 3]], vf: &VertexFaces) -> Vec<usize> {
+    fs.par_iter()
+        .enumerate()
+        .with_min_len(4096)
+        .filter_map(|(i, &[a, b, c])| {
+            if a == b || b == c || a == c {
+                return None; // degenerate: skipped anyway
+            }
+            // the earlier faces at the smallest vertex (corners ascend by face)
+            for &corner in vf.corners(a.min(b).min(c) as usize) {
+                let g = corner as usize / 3;
+                if g >= i {
+                    return None;
+                }
+                let h = &fs[g];
+                if h.contains(&a) && h.contains(&b) && h.contains(&c) {
+                    return Some(i);
+                }
+            }
+            None
+        })
+        .collect()
+}
+
+/// `fs` with the patch's small holes closed (see [`small_hole_fills`]); `vf` is
+/// their vertex→corner table, returned when still theirs.
 fn closed_faces<'a>(
     params: &FusionParams,
-    patch: &Patch<'a>,
+    vs: &[[f32; 3]],
+    fs: std::borrow::Cow<'a, [[u32; 3]]>,
+    vf: VertexFaces,
 ) -> (std::borrow::Cow<'a, [[u32; 3]]>, Option<VertexFaces>) {
-    let (vs, fs) = (patch.vertices, patch.faces);
     if params.max_hole.is_nan() || params.max_hole <= 0.0 {
-        return (fs.into(), None);
+        return (fs, Some(vf));
     }
-    let vf = VertexFaces::new(vs.len(), fs);
-    let fills = small_hole_fills(vs, fs, &vf, params.max_hole);
+    let fills = small_hole_fills(vs, &fs, &vf, params.max_hole);
     if fills.is_empty() {
-        return (fs.into(), Some(vf));
+        return (fs, Some(vf));
     }
-    let mut all = Vec::with_capacity(fs.len() + fills.len());
-    all.extend_from_slice(fs);
+    let mut all = fs.into_owned();
     all.extend(fills);
     (all.into(), None)
 }
 
 /// The patch's vertex normals at the voxel scale `#V × 3` and vertex weights `#V`
-/// (`1/σ²` × confidence × boundary taper).
-/// `vf`: the patch's vertex→corner table when already built.
+/// (`1/σ²` × confidence × boundary taper), and whether some edge has more than two
+/// faces. `vf`: the patch's vertex→corner table when already built.
 fn normals_and_weights(
     params: &FusionParams,
     patch: &Patch<'_>,
     vf: Option<VertexFaces>,
-) -> (Vec<[f32; 3]>, Vec<f64>) {
+) -> (Vec<[f32; 3]>, Vec<f64>, bool) {
     let (vs, fs) = (patch.vertices, patch.faces);
     let h = params.voxel_size;
     // independent steps run side by side (the graph and the taper are partly serial),
@@ -374,7 +437,7 @@ fn normals_and_weights(
         .with_min_len(4096)
         .map(|v| patch.weight * taper[v] as f64 * patch.confidence.map_or(1.0, |c| c[v] as f64))
         .collect();
-    (normals, vw)
+    (normals, vw, graph.has_non_manifold_edges())
 }
 
 /// Buffers kept from one patch to the next (for their capacity: a patch's prepared
@@ -445,6 +508,16 @@ pub fn patch_candidates(
     patch: &Patch<'_>,
     scratch: &mut Scratch,
 ) -> Result<PatchCandidates> {
+    patch_candidates_in_runs(params, patch, scratch, RUN_TRIANGLES)
+}
+
+/// [`patch_candidates`] preparing at most `run_triangles` triangles at a time.
+fn patch_candidates_in_runs(
+    params: &FusionParams,
+    patch: &Patch<'_>,
+    scratch: &mut Scratch,
+    run_triangles: usize,
+) -> Result<PatchCandidates> {
     let h = params.voxel_size;
     let dmax = params.d_max;
     validate(params, patch)?;
@@ -458,10 +531,49 @@ pub fn patch_candidates(
             tasks: Vec::new(),
         });
     }
-    let (closed, normals, vw) = closed_patch(params, patch);
-    report.hole_triangles = closed.len() - patch.faces.len();
+    let ((closed, normals, vw), duplicates) = closed_patch(params, patch);
+    report.duplicate_faces = duplicates;
+    report.hole_triangles = closed.len() + duplicates - patch.faces.len();
     let (vs, fs) = (patch.vertices, &closed[..]);
+    // a large patch is prepared in runs of triangles, whose candidates are merged
+    let run_triangles = run_triangles.max(1);
+    let keep_zero = fs.len() > run_triangles;
+    let runs: Vec<Vec<TaskOut>> = fs
+        .chunks(run_triangles)
+        .map(|part| {
+            let at = (h, dmax, keep_zero);
+            run_candidates(part, vs, &normals, &vw, at, scratch, &mut report)
+        })
+        .collect::<Result<_>>()?;
+    report.visits = runs.iter().flatten().map(|c| c.1).sum();
+    report.solves = runs.iter().flatten().map(|c| c.2).sum();
+    let tasks = if runs.len() == 1 {
+        runs.into_iter().next().expect("one run")
+    } else {
+        merge_runs(runs)
+    };
+    report.candidates = tasks.iter().flat_map(|c| &c.0).map(|b| b.1.len()).sum();
+    Ok(PatchCandidates { report, tasks })
+}
 
+/// Triangles prepared at a time: a patch with more is integrated in runs of this
+/// many faces (a prepared prism takes about 0.85 kB), and the runs' candidates are
+/// merged as one run would have chosen them.
+pub const RUN_TRIANGLES: usize = 1 << 20;
+
+/// The candidates of the triangles `fs` of a patch (the tasks of its regions in key
+/// order), with `scratch`'s buffers; counts the skipped triangles into `report`.
+/// `(h, d_max, keep_zero)`: candidates of zero weight are kept when `keep_zero`
+/// (for [`merge_runs`]).
+fn run_candidates(
+    fs: &[[u32; 3]],
+    vs: &[[f32; 3]],
+    normals: &[[f32; 3]],
+    vw: &[f64],
+    (h, dmax, keep_zero): (f64, f64, bool),
+    scratch: &mut Scratch,
+    report: &mut IntegrateReport,
+) -> Result<Vec<TaskOut>> {
     // 1. prepare triangles (None = skipped)
     // and their voxel boxes apart (compact, for the passes over all triangles)
     let Scratch { preps, boxes } = scratch;
@@ -473,9 +585,9 @@ pub fn patch_candidates(
         .zip(boxes.par_iter_mut())
         .zip(preps.par_iter_mut())
         .with_min_len(1024)
-        .for_each(|((f, b), p)| *b = prepare(f, vs, &normals, &vw, h, dmax, p));
+        .for_each(|((f, b), p)| *b = prepare(f, vs, normals, vw, h, dmax, p));
     let (preps, boxes): (&[Option<Prep>], &[VoxelBox]) = (preps, boxes);
-    report.skipped_triangles = boxes.iter().filter(|b| b.is_none()).count();
+    report.skipped_triangles += boxes.iter().filter(|b| b.is_none()).count();
     let (mut glo, mut ghi) = ([i64::MAX; 3], [i64::MIN; 3]);
     for [lo, hi] in boxes.iter().flatten() {
         for k in 0..3 {
@@ -484,28 +596,147 @@ pub fn patch_candidates(
         }
     }
     if glo[0] == i64::MAX {
-        return Ok(PatchCandidates {
-            report,
-            tasks: Vec::new(),
-        });
+        return Ok(Vec::new());
     }
     check_range(glo, ghi, h)?;
 
     // 2. bin triangles to regions; 3. one task per region, in key order
     let (tasks, tri_of) = bin_to_regions(boxes, glo, ghi);
-    let tasks: Vec<TaskOut> = tasks
+    Ok(tasks
         .par_iter()
         .map_init(
             || (vec![None; REGION_VOXELS], Vec::new()),
             |(best, deferred): &mut (Vec<Option<Cand>>, Vec<(u32, u16)>), &(key, s, e)| {
-                region_candidates(key, &tri_of[s..e], preps, boxes, h, dmax, best, deferred)
+                let tris = &tri_of[s..e];
+                region_candidates(
+                    key,
+                    tris,
+                    preps,
+                    boxes,
+                    (h, dmax, keep_zero),
+                    best,
+                    deferred,
+                )
             },
         )
+        .collect())
+}
+
+/// The candidates of consecutive runs of a patch's triangles merged: per voxel the
+/// smallest `|d|`, the earlier run's on a tie (as within a run, where a later
+/// triangle replaces a candidate only with a smaller `|d|`); then those of zero
+/// weight are dropped. Blocks in key order, a task per at most 8 of them (the
+/// blocks of a region).
+fn merge_runs(runs: Vec<Vec<TaskOut>>) -> Vec<TaskOut> {
+    // (block key, run, the block's candidates in that run)
+    type RunList = (u64, usize, Vec<(u16, Cand)>);
+    let mut lists: Vec<RunList> = Vec::new();
+    for (r, tasks) in runs.into_iter().enumerate() {
+        for (list, _, _) in tasks {
+            lists.extend(list.into_iter().map(|(key, c)| (key, r, c)));
+        }
+    }
+    // (stable: equal keys stay in run order)
+    lists.sort_by_key(|l| (l.0, l.1));
+    let mut groups: Vec<&[RunList]> = Vec::new();
+    let mut i = 0;
+    while i < lists.len() {
+        let n = lists[i..].iter().take_while(|l| l.0 == lists[i].0).count();
+        groups.push(&lists[i..i + n]);
+        i += n;
+    }
+    let merged: Vec<(u64, Vec<(u16, Cand)>)> = groups
+        .par_iter()
+        .map(|g| {
+            let mut best: Vec<Option<Cand>> = vec![None; BLOCK_VOXELS];
+            for (_, _, cands) in g.iter() {
+                for &(li, c) in cands {
+                    let slot = &mut best[li as usize];
+                    if slot.is_none_or(|b| c.d.abs() < b.d.abs()) {
+                        *slot = Some(c);
+                    }
+                }
+            }
+            let cands = (0..BLOCK_VOXELS)
+                .filter_map(|li| best[li].filter(|c| c.w > 0.0).map(|c| (li as u16, c)))
+                .collect();
+            (g[0].0, cands)
+        })
+        .filter(|(_, c): &(u64, Vec<(u16, Cand)>)| !c.is_empty())
         .collect();
-    report.visits = tasks.iter().map(|c| c.1).sum();
-    report.solves = tasks.iter().map(|c| c.2).sum();
-    report.candidates = tasks.iter().flat_map(|c| &c.0).map(|b| b.1.len()).sum();
-    Ok(PatchCandidates { report, tasks })
+    let mut tasks = Vec::new();
+    let mut it = merged.into_iter().peekable();
+    while it.peek().is_some() {
+        tasks.push((it.by_ref().take(8).collect(), 0, 0));
+    }
+    tasks
+}
+
+/// What integrating one patch takes in memory, estimated before any of it is
+/// allocated (see [`memory_estimate`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MemoryEstimate {
+    /// the patch's surface area (its valid triangles; sampled on large patches)
+    pub area: f64,
+    /// voxels within `d_max` of the patch: `area · 2 d_max / h³`
+    pub voxels: f64,
+    /// bytes for the prepared triangles, the candidates and the grid's growth
+    pub bytes: f64,
+}
+
+/// Bytes per prepared triangle (its prism, its voxel box and its region bins).
+pub(crate) const TRIANGLE_BYTES: usize =
+    std::mem::size_of::<Option<Prep>>() + std::mem::size_of::<VoxelBox>() + 16;
+/// Bytes per voxel of a patch's envelope: its candidate, and the grid's growth
+/// (blocks are allocated whole around a curved shell, so more than 12 B per voxel).
+pub(crate) const VOXEL_BYTES: usize = std::mem::size_of::<(u16, Cand)>() + 24;
+
+/// Estimate the memory [`patch_candidates`] and [`fuse_candidates`] take for `patch`
+/// (nothing allocated; the area of a large patch from a sample of 16k faces): the
+/// patch's envelope holds about `area · 2 d_max / h³` voxels. Faces with invalid
+/// indices or non-finite corners are left out (validation reports them).
+pub fn memory_estimate(params: &FusionParams, patch: &Patch<'_>) -> MemoryEstimate {
+    let vs = patch.vertices;
+    let tri_area = |f: &[u32; 3]| {
+        let (Some(a), Some(b), Some(c)) = (
+            vs.get(f[0] as usize),
+            vs.get(f[1] as usize),
+            vs.get(f[2] as usize),
+        ) else {
+            return 0.0;
+        };
+        let (a, b, c) = (dv(*a), dv(*b), dv(*c));
+        let x = 0.5 * (b - a).cross(c - a).length();
+        if x.is_finite() {
+            x
+        } else {
+            0.0
+        }
+    };
+    // from every k-th face of a large patch (at least 16k of them): an estimate for
+    // a memory check need not cost a pass over every face
+    let fs = patch.faces;
+    let step = (fs.len() / 16384).max(1);
+    let sampled = fs.len().div_ceil(step);
+    let area = if sampled == 0 {
+        0.0
+    } else {
+        fs.iter().step_by(step).map(tri_area).sum::<f64>() * (fs.len() as f64 / sampled as f64)
+    };
+    let h = params.voxel_size;
+    let voxels = area * 2.0 * params.d_max / (h * h * h);
+    // (in runs, the prepared triangles of one run at a time, and the runs'
+    // candidates beside their merge)
+    let (prepared, copies) = if fs.len() > RUN_TRIANGLES {
+        (RUN_TRIANGLES, 2.0)
+    } else {
+        (fs.len(), 1.0)
+    };
+    MemoryEstimate {
+        area,
+        voxels,
+        bytes: prepared as f64 * TRIANGLE_BYTES as f64 + copies * voxels * VOXEL_BYTES as f64,
+    }
 }
 
 /// Fuse a patch's candidates into `grid` (SPEC §3 step 2); `params` as for
@@ -698,15 +929,14 @@ fn prepare(
 /// One region's candidates (SPEC §3 step 1, §2.1): its triangles `tris` (ascending) map
 /// the voxel centres in their prisms; each voxel keeps the candidate of smallest `|d|`.
 /// `best` (all `None`, `REGION_VOXELS`) and `deferred` (empty) are the worker's
-/// buffers, left so.
-#[allow(clippy::too_many_arguments)]
+/// buffers, left so. `(h, d_max, keep_zero)`: candidates of zero weight are dropped
+/// unless `keep_zero`.
 fn region_candidates(
     key: u64,
     tris: &[u32],
     preps: &[Option<Prep>],
     boxes: &[VoxelBox],
-    h: f64,
-    dmax: f64,
+    (h, dmax, keep_zero): (f64, f64, bool),
     best: &mut [Option<Cand>],
     deferred: &mut Vec<(u32, u16)>,
 ) -> TaskOut {
@@ -853,7 +1083,7 @@ fn region_candidates(
                 for slot in &mut best[row..row + BLOCK as usize] {
                     if let Some(c) = *slot {
                         *slot = None;
-                        if c.w > 0.0 {
+                        if c.w > 0.0 || keep_zero {
                             cands.push((li, c));
                         }
                     }
@@ -1053,7 +1283,7 @@ mod tests {
     /// the 6-point box, no culling — what the prisms and bounds must reproduce.
     fn brute_force(params: &FusionParams, patch: &Patch<'_>) -> Vec<([i64; 3], f64)> {
         let (h, dmax) = (params.voxel_size, params.d_max);
-        let (closed, normals, vw) = closed_patch(params, patch);
+        let ((closed, normals, vw), _) = closed_patch(params, patch);
         let patch = &Patch {
             faces: &closed,
             ..*patch
@@ -1178,6 +1408,45 @@ mod tests {
             .collect();
         out.sort_by_key(|a| a.0);
         out
+    }
+
+    #[test]
+    fn a_patch_prepared_in_runs_gives_what_one_run_gives() {
+        // a noisy view with boundary (zero-weight) voxels, prepared all at once and in
+        // runs of triangles that cut its regions (uneven run lengths included)
+        let (v, f) = crate::fusion::tests::sphere_view([0.3, -0.2, 1.0], 60, 0.004);
+        let params = FusionParams {
+            voxel_size: 0.02,
+            d_max: 0.08,
+            cos_max: 0.5,
+            taper: 0.06,
+            max_hole: 0.0,
+        };
+        let patch = Patch {
+            vertices: &v,
+            faces: &f,
+            weight: 1.0,
+            confidence: None,
+        };
+        let fused = |run: usize| {
+            let c = patch_candidates_in_runs(&params, &patch, &mut Scratch::default(), run);
+            let mut grid = SparseGrid::new();
+            let rep = fuse_candidates(&mut grid, &params, c.unwrap());
+            let mut vox: Vec<_> = grid.observed(0.0);
+            vox.sort_by_key(|a| a.0);
+            (rep, vox)
+        };
+        let (one, all) = fused(f.len());
+        assert!(all.len() > 1000, "{}", all.len());
+        for run in [997, 2048, f.len() - 1] {
+            let (rep, vox) = fused(run);
+            assert_eq!(
+                (rep.candidates, rep.visits, rep.skipped_triangles),
+                (one.candidates, one.visits, one.skipped_triangles),
+                "runs of {run}"
+            );
+            assert_eq!(vox, all, "runs of {run}");
+        }
     }
 
     #[test]

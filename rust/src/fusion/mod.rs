@@ -50,6 +50,8 @@ pub struct Fusion {
     patches: usize,
     triangles: u64,
     bounds: Option<([f64; 3], [f64; 3])>,
+    /// the memory budget in bytes (None: what the system has available)
+    memory_limit: Option<f64>,
     /// buffers of the two patches [`Fusion::integrate_many`] prepares side by side
     scratch: [integrate::Scratch; 2],
 }
@@ -103,6 +105,7 @@ impl Fusion {
             patches: 0,
             triangles: 0,
             bounds: None,
+            memory_limit: None,
             scratch: Default::default(),
         })
     }
@@ -121,6 +124,115 @@ impl Fusion {
         }
         self.max_hole = perimeter;
         Ok(())
+    }
+
+    /// Refuse a patch whose integration would take more memory than `bytes` in all
+    /// (the grid, and the patch's prepared triangles and candidates; see
+    /// [`integrate::memory_estimate`]), before allocating any of it. `None` (the
+    /// default): what the system has available before each patch (Linux: the
+    /// smaller of `MemAvailable` and the cgroup's headroom; no check elsewhere);
+    /// infinity: no check.
+    pub fn set_memory_limit(&mut self, bytes: Option<f64>) -> Result<()> {
+        if let Some(b) = bytes {
+            if b.is_nan() || b <= 0.0 {
+                return Err(Error::invalid(format!(
+                    "max_memory must be a positive number of bytes, got {b}"
+                )));
+            }
+        }
+        self.memory_limit = bytes;
+        Ok(())
+    }
+
+    /// The memory budget (None: what the system has available).
+    pub fn memory_limit(&self) -> Option<f64> {
+        self.memory_limit
+    }
+
+    /// What integrating this patch would take in memory (see
+    /// [`integrate::memory_estimate`]), with the `d_max` it would be integrated with.
+    pub fn memory_estimate(
+        &self,
+        vertices: &[[f32; 3]],
+        faces: &[[u32; 3]],
+        sigma: Option<f64>,
+    ) -> integrate::MemoryEstimate {
+        let h = self.voxel_size;
+        let d_max = self.d_max.unwrap_or_else(|| {
+            (DEFAULT_DMAX_VOXELS * h).max(sigma.map_or(0.0, |s| DEFAULT_DMAX_SIGMAS * s))
+        });
+        let params = FusionParams {
+            voxel_size: h,
+            d_max,
+            cos_max: self.cos_max,
+            taper: TAPER_VOXELS * h,
+            max_hole: 0.0,
+        };
+        let patch = Patch {
+            vertices,
+            faces,
+            weight: 1.0,
+            confidence: None,
+        };
+        integrate::memory_estimate(&params, &patch)
+    }
+
+    /// Check that integrating `patch` fits the memory budget, with `pending` bytes
+    /// already taken by a patch prepared beside it; returns its estimate.
+    fn check_memory(&self, params: &FusionParams, patch: &Patch<'_>, pending: f64) -> Result<f64> {
+        if self.memory_limit == Some(f64::INFINITY) {
+            return Ok(0.0);
+        }
+        let est = integrate::memory_estimate(params, patch);
+        let held = self.grid.bytes() as f64;
+        let (budget, what) = match self.memory_limit {
+            Some(b) => (
+                b - held,
+                format!(
+                    "the memory limit of {} (max_memory; the volume holds {})",
+                    human_bytes(b),
+                    human_bytes(held)
+                ),
+            ),
+            None => match available_memory() {
+                Some(a) => (a, format!("the {} of memory available", human_bytes(a))),
+                None => return Ok(est.bytes),
+            },
+        };
+        if pending + est.bytes <= budget {
+            return Ok(est.bytes);
+        }
+        let h = params.voxel_size;
+        let tri = integrate::TRIANGLE_BYTES as f64
+            * patch.faces.len().min(integrate::RUN_TRIANGLES) as f64;
+        let room = budget - pending - tri;
+        let advice = if room > 0.0 {
+            // the envelope's voxels grow as 1/h² (d_max ∝ h) to 1/h³ (d_max fixed)
+            let at_least = h * (1.2 * (est.bytes - tri) / room).sqrt();
+            format!(
+                "use a voxel size of at least {} (memory grows as 1/voxel_size²), \
+                 split the data, or raise max_memory",
+                sig(at_least)
+            )
+        } else {
+            "the patch has too many triangles for this memory: split it, or raise \
+             max_memory"
+                .to_string()
+        };
+        Err(Error::invalid(format!(
+            "integrating this patch would take about {}: about {} voxels lie within \
+             d_max = {} of its {} units² of surface at voxel size {h}{}, more than \
+             {what}; {advice}",
+            human_bytes(est.bytes),
+            sig(est.voxels),
+            sig(params.d_max),
+            sig(est.area),
+            if pending > 0.0 {
+                format!(", beside {} for the patch before it", human_bytes(pending))
+            } else {
+                String::new()
+            },
+        )))
     }
 
     /// The voxel size.
@@ -154,7 +266,7 @@ impl Fusion {
             sigma,
             confidence,
         };
-        let (params, patch) = self.params_for(&p)?;
+        let (params, patch, _) = self.params_for(&p, 0.0)?;
         let c = integrate::patch_candidates(&params, &patch, &mut self.scratch[0])?;
         Ok(self.fuse_in(&params, &p, c))
     }
@@ -168,19 +280,19 @@ impl Fusion {
         let mut out = Vec::with_capacity(patches.len());
         for pair in patches.chunks(2) {
             // (the first patch of all fixes d_max: its parameters come first)
-            let a = match self.params_for(&pair[0]) {
+            let a = match self.params_for(&pair[0], 0.0) {
                 Ok(a) => a,
                 Err(e) => {
                     out.push(Err(e));
                     return out;
                 }
             };
-            let b = pair.get(1).map(|p| self.params_for(p));
+            let b = pair.get(1).map(|p| self.params_for(p, a.2));
             let [s0, s1] = &mut self.scratch;
             let (ca, cb) = rayon::join(
                 || integrate::patch_candidates(&a.0, &a.1, s0),
                 || match &b {
-                    Some(Ok((params, patch))) => {
+                    Some(Ok((params, patch, _))) => {
                         Some(integrate::patch_candidates(params, patch, s1))
                     }
                     _ => None,
@@ -194,7 +306,7 @@ impl Fusion {
                 }
             }
             match (b, cb) {
-                (Some(Ok((params, _))), Some(Ok(c))) => {
+                (Some(Ok((params, _, _))), Some(Ok(c))) => {
                     out.push(Ok(self.fuse_in(&params, &pair[1], c)))
                 }
                 (Some(Err(e)), _) | (Some(Ok(_)), Some(Err(e))) => {
@@ -207,8 +319,13 @@ impl Fusion {
         out
     }
 
-    /// The fusion parameters and the patch for `p` (fixing `d_max` at the first).
-    fn params_for<'a>(&mut self, p: &PatchIn<'a>) -> Result<(FusionParams, Patch<'a>)> {
+    /// The fusion parameters and the patch for `p` (fixing `d_max` at the first), and
+    /// its memory estimate once checked against the budget with `pending` bytes taken.
+    fn params_for<'a>(
+        &mut self,
+        p: &PatchIn<'a>,
+        pending: f64,
+    ) -> Result<(FusionParams, Patch<'a>, f64)> {
         if let Some(s) = p.sigma {
             if !(s > 0.0 && s.is_finite()) {
                 return Err(Error::invalid(format!(
@@ -234,7 +351,8 @@ impl Fusion {
             weight: sigma.map_or(1.0, |s| 1.0 / (s * s)),
             confidence: p.confidence,
         };
-        Ok((params, patch))
+        let bytes = self.check_memory(&params, &patch, pending)?;
+        Ok((params, patch, bytes))
     }
 
     /// Fuse patch `p`'s candidates `c` and count the patch in the statistics.
@@ -389,10 +507,90 @@ fn drop_small_pieces(vertices: &mut Vec<[f32; 3]>, faces: &mut Vec<[u32; 3]>, mi
     }
 }
 
+/// `x` to 3 significant digits: fixed for 1e-3 ≤ |x| < 1e6, else `1.23e11`.
+fn sig(x: f64) -> String {
+    let a = x.abs();
+    if a == 0.0 || !a.is_finite() {
+        format!("{x}")
+    } else if (1e-3..1e6).contains(&a) {
+        let decimals = (2 - a.log10().floor() as i32).max(0) as usize;
+        format!("{x:.decimals$}")
+    } else {
+        format!("{x:.2e}")
+    }
+}
+
+/// `bytes` for people: "512 B", "3.2 MB", "1.5 GB", "23 TB" (powers of 1000).
+fn human_bytes(bytes: f64) -> String {
+    const UNITS: [&str; 6] = ["B", "kB", "MB", "GB", "TB", "PB"];
+    let mut x = bytes.max(0.0);
+    let mut u = 0;
+    while x >= 1000.0 && u + 1 < UNITS.len() {
+        x /= 1000.0;
+        u += 1;
+    }
+    if u == 0 {
+        format!("{x:.0} B")
+    } else {
+        format!("{x:.1} {}", UNITS[u])
+    }
+}
+
+/// Bytes this process can still allocate without swapping, when the system says:
+/// on Linux the smaller of `MemAvailable` (/proc/meminfo) and the cgroup v2 limit's
+/// headroom (`memory.max − memory.current`); elsewhere `None`.
+pub fn available_memory() -> Option<f64> {
+    let meminfo = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let kb = meminfo.lines().find_map(|l| {
+        let rest = l.strip_prefix("MemAvailable:")?;
+        rest.trim().strip_suffix("kB")?.trim().parse::<f64>().ok()
+    })?;
+    let mut avail = kb * 1024.0;
+    let read = |name: &str| -> Option<f64> {
+        std::fs::read_to_string(format!("/sys/fs/cgroup/{name}"))
+            .ok()?
+            .trim()
+            .parse::<f64>()
+            .ok()
+    };
+    if let (Some(max), Some(cur)) = (read("memory.max"), read("memory.current")) {
+        avail = avail.min((max - cur).max(0.0));
+    }
+    Some(avail)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::mesh::Topology;
+
+    #[test]
+    fn sizes_read_well_in_messages() {
+        assert_eq!(human_bytes(512.0), "512 B");
+        assert_eq!(human_bytes(2.36e10), "23.6 GB");
+        assert_eq!(human_bytes(2.36e13), "23.6 TB");
+        assert_eq!(sig(0.0199), "0.0199");
+        assert_eq!(sig(4.0983), "4.10");
+        assert_eq!(sig(158993.2), "158993");
+        assert_eq!(sig(1.59e9), "1.59e9");
+        assert_eq!(sig(4e-5), "4.00e-5");
+    }
+
+    #[test]
+    fn a_patch_that_cannot_fit_is_refused_before_it_is_integrated() {
+        let (v, f) = sphere_view([0.0, 0.0, 1.0], 40, 0.0);
+        let mut vol = Fusion::new(0.005, None, 0.5).unwrap();
+        vol.set_memory_limit(Some(1e7)).unwrap();
+        let e = vol.integrate(&v, &f, None, None).unwrap_err().to_string();
+        assert!(e.contains("more than the memory limit of 10.0 MB"), "{e}");
+        assert_eq!(vol.stats().patches, 0);
+        assert_eq!(vol.grid().len(), 0);
+        vol.set_memory_limit(Some(f64::INFINITY)).unwrap();
+        let est = vol.memory_estimate(&v, &f, None);
+        let rep = vol.integrate(&v, &f, None, None).unwrap();
+        let ratio = est.voxels / rep.candidates as f64;
+        assert!((0.8..2.5).contains(&ratio), "{ratio}");
+    }
 
     /// An orthographic range patch of the unit sphere seen from direction `dir`,
     /// `n × n` samples, radial noise from a hash (amplitude `noise`).

@@ -216,6 +216,17 @@ impl SparseGrid {
         self.blocks.iter().any(|b| b.iter().any(|v| v.w > 0.0))
     }
 
+    /// Bytes held by the grid (blocks, keys and the hash index); cheap.
+    pub fn bytes(&self) -> usize {
+        // hashbrown: one (key, value) slot plus one control byte per bucket, buckets
+        // ≥ 8/7 × entries
+        let index_bytes = self.index.capacity() * (std::mem::size_of::<(u64, u32)>() + 1);
+        self.blocks.len() * std::mem::size_of::<Block>()
+            + self.blocks.capacity() * std::mem::size_of::<Box<Block>>()
+            + self.keys.capacity() * 8
+            + index_bytes
+    }
+
     /// Occupancy and memory.
     pub fn stats(&self) -> GridStats {
         let observed = self
@@ -223,17 +234,11 @@ impl SparseGrid {
             .iter()
             .map(|b| b.iter().filter(|v| v.w > 0.0).count())
             .sum();
-        // hashbrown: one (key, value) slot plus one control byte per bucket, buckets
-        // ≥ 8/7 × entries
-        let index_bytes = self.index.capacity() * (std::mem::size_of::<(u64, u32)>() + 1);
         GridStats {
             blocks: self.blocks.len(),
             voxels: self.blocks.len() * BLOCK_VOXELS,
             observed_voxels: observed,
-            bytes: self.blocks.len() * std::mem::size_of::<Block>()
-                + self.blocks.capacity() * std::mem::size_of::<Box<Block>>()
-                + self.keys.capacity() * 8
-                + index_bytes,
+            bytes: self.bytes(),
         }
     }
 }

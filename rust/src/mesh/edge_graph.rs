@@ -13,6 +13,7 @@ pub struct EdgeGraph {
     adj: Vec<u32>,
     boundary: Vec<bool>,
     median_edge: f64,
+    non_manifold: bool,
 }
 
 impl EdgeGraph {
@@ -38,10 +39,13 @@ impl EdgeGraph {
         // other than twice marks a boundary or non-manifold edge. Parallel over chunks
         // of vertices, joined in order (no global sort).
         const CHUNK: usize = 4096;
-        let parts: Vec<(Vec<u32>, Vec<u32>, Vec<bool>)> = (0..nv.div_ceil(CHUNK))
+        // per chunk: adjacency, degrees, boundary flags, whether an edge is non-manifold
+        type Part = (Vec<u32>, Vec<u32>, Vec<bool>, bool);
+        let parts: Vec<Part> = (0..nv.div_ceil(CHUNK))
             .into_par_iter()
             .map(|ci| {
                 let (mut adj, mut deg, mut boundary) = (Vec::new(), Vec::new(), Vec::new());
+                let mut non_manifold = false;
                 let mut seen: Vec<u32> = Vec::new();
                 for v in ci * CHUNK..((ci + 1) * CHUNK).min(nv) {
                     seen.clear();
@@ -59,19 +63,22 @@ impl EdgeGraph {
                     while i < seen.len() {
                         let run = seen[i..].iter().take_while(|&&w| w == seen[i]).count();
                         on_boundary |= run != 2;
+                        non_manifold |= run > 2;
                         adj.push(seen[i]);
                         i += run;
                     }
                     deg.push((adj.len() - start) as u32);
                     boundary.push(on_boundary);
                 }
-                (adj, deg, boundary)
+                (adj, deg, boundary, non_manifold)
             })
             .collect();
         let mut offsets = Vec::with_capacity(nv + 1);
         offsets.push(0u32);
         let (mut adj, mut boundary) = (Vec::new(), Vec::with_capacity(nv));
-        for (a, d, b) in parts {
+        let mut non_manifold = false;
+        for (a, d, b, nm) in parts {
+            non_manifold |= nm;
             for n in d {
                 offsets.push(offsets.last().expect("starts with 0") + n);
             }
@@ -106,7 +113,13 @@ impl EdgeGraph {
             adj,
             boundary,
             median_edge,
+            non_manifold,
         }
+    }
+
+    /// Whether some edge has more than two faces.
+    pub fn has_non_manifold_edges(&self) -> bool {
+        self.non_manifold
     }
 
     /// The vertices sharing an edge with `v`, ascending.

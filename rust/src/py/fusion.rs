@@ -14,11 +14,15 @@ use crate::fusion::sparse_grid::decode_normal;
 use crate::fusion::{Fusion, IntegrateReport, PatchIn};
 use crate::mesh::{Attribute, TriMesh};
 
-/// Fusion(voxel_size, d_max=None, normal_agreement=0.5, max_hole_perimeter=None): an
-/// incremental normal-volume fusion volume (SPEC §3) on a sparse grid of 8³ blocks.
-/// Each patch's holes with a boundary loop of at most max_hole_perimeter (default
-/// 4·d_max; 0: none) and at most 16 edges are closed before it is integrated, so
-/// dropouts inside good data do not taper its weights away.
+/// Fusion(voxel_size, d_max=None, normal_agreement=0.5, max_hole_perimeter=None,
+/// max_memory=None): an incremental normal-volume fusion volume (SPEC §3) on a sparse
+/// grid of 8³ blocks. Each patch's holes with a boundary loop of at most
+/// max_hole_perimeter (default 4·d_max; 0: none) and at most 16 edges are closed
+/// before it is integrated, so dropouts inside good data do not taper its weights
+/// away. A patch whose integration would take more memory than max_memory bytes in
+/// all (default: what the system has available, checked before each patch on Linux;
+/// float("inf"): no check) is refused before anything is allocated, with the voxel
+/// size that would fit.
 #[pyclass(name = "Fusion", module = "layeranim_rs._core")]
 pub struct PyFusion {
     inner: Fusion,
@@ -108,6 +112,7 @@ fn report_dict<'py>(py: Python<'py>, rep: &IntegrateReport) -> PyResult<Bound<'p
     d.set_item("new_blocks", rep.new_blocks)?;
     d.set_item("visits", rep.visits)?;
     d.set_item("solves", rep.solves)?;
+    d.set_item("duplicate_faces", rep.duplicate_faces)?;
     d.set_item("hole_triangles", rep.hole_triangles)?;
     Ok(d)
 }
@@ -138,17 +143,23 @@ fn in_patch<'py>(
 #[pymethods]
 impl PyFusion {
     #[new]
-    #[pyo3(signature = (voxel_size, d_max=None, normal_agreement=0.5, max_hole_perimeter=None))]
+    #[pyo3(signature = (
+        voxel_size, d_max=None, normal_agreement=0.5, max_hole_perimeter=None, max_memory=None
+    ))]
     fn new(
         voxel_size: f64,
         d_max: Option<f64>,
         normal_agreement: f64,
         max_hole_perimeter: Option<f64>,
+        max_memory: Option<f64>,
     ) -> PyResult<Self> {
         let mut inner =
             Fusion::new(voxel_size, d_max, normal_agreement).map_err(super::errors::to_py)?;
         inner
             .set_max_hole_perimeter(max_hole_perimeter)
+            .map_err(super::errors::to_py)?;
+        inner
+            .set_memory_limit(max_memory)
             .map_err(super::errors::to_py)?;
         Ok(PyFusion { inner })
     }
@@ -157,6 +168,13 @@ impl PyFusion {
     #[getter]
     fn voxel_size(&self) -> f64 {
         self.inner.voxel_size()
+    }
+
+    /// The memory budget in bytes (None: what the system has available, checked
+    /// before each patch).
+    #[getter]
+    fn max_memory(&self) -> Option<f64> {
+        self.inner.memory_limit()
     }
 
     /// The envelope d_max (None until fixed by the first patch when not given).
@@ -297,6 +315,32 @@ impl PyFusion {
         d.set_item("sdf", vec_to_py(py, vox.iter().map(|v| v.1.d).collect()))?;
         d.set_item("weight", vec_to_py(py, vox.iter().map(|v| v.1.w).collect()))?;
         d.set_item("normal", rows_to_py(py, normals))?;
+        Ok(d)
+    }
+
+    /// memory_estimate(patch, sigma=None) -> dict: what integrating the patch would
+    /// take, estimated without allocating — "area" (its surface area), "voxels"
+    /// (about area · 2·d_max / voxel_size³ lie in its envelope) and "bytes" (its
+    /// prepared triangles, candidates and the grid's growth; the max_memory check).
+    #[pyo3(signature = (patch, sigma=None))]
+    fn memory_estimate<'py>(
+        &self,
+        py: Python<'py>,
+        patch: &Bound<'py, PyAny>,
+        sigma: Option<f64>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let data = patch_data(patch)?;
+        let inner = &self.inner;
+        let e = run(py, move || {
+            Ok(match &data {
+                PatchData::Mesh(m) => inner.memory_estimate(m.vertices(), m.faces(), sigma),
+                PatchData::Arrays(v, f) => inner.memory_estimate(v, f, sigma),
+            })
+        })?;
+        let d = PyDict::new(py);
+        d.set_item("area", e.area)?;
+        d.set_item("voxels", e.voxels)?;
+        d.set_item("bytes", e.bytes)?;
         Ok(d)
     }
 
