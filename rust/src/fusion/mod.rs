@@ -157,17 +157,7 @@ impl Fusion {
         faces: &[[u32; 3]],
         sigma: Option<f64>,
     ) -> integrate::MemoryEstimate {
-        let h = self.voxel_size;
-        let d_max = self.d_max.unwrap_or_else(|| {
-            (DEFAULT_DMAX_VOXELS * h).max(sigma.map_or(0.0, |s| DEFAULT_DMAX_SIGMAS * s))
-        });
-        let params = FusionParams {
-            voxel_size: h,
-            d_max,
-            cos_max: self.cos_max,
-            taper: TAPER_VOXELS * h,
-            max_hole: 0.0,
-        };
+        let params = self.params_at(self.d_max.unwrap_or_else(|| self.default_d_max(sigma)));
         let patch = Patch {
             vertices,
             faces,
@@ -319,6 +309,24 @@ impl Fusion {
         out
     }
 
+    /// The default `d_max`: `max(4h, 3σ)` (`4h` when σ is not known).
+    fn default_d_max(&self, sigma: Option<f64>) -> f64 {
+        let h = self.voxel_size;
+        (DEFAULT_DMAX_VOXELS * h).max(sigma.map_or(0.0, |s| DEFAULT_DMAX_SIGMAS * s))
+    }
+
+    /// The fusion parameters with envelope `d_max`.
+    fn params_at(&self, d_max: f64) -> FusionParams {
+        let h = self.voxel_size;
+        FusionParams {
+            voxel_size: h,
+            d_max,
+            cos_max: self.cos_max,
+            taper: TAPER_VOXELS * h,
+            max_hole: self.max_hole.unwrap_or(DEFAULT_HOLE_DMAX * d_max),
+        }
+    }
+
     /// The fusion parameters and the patch for `p` (fixing `d_max` at the first), and
     /// its memory estimate once checked against the budget with `pending` bytes taken.
     fn params_for<'a>(
@@ -333,18 +341,12 @@ impl Fusion {
                 )));
             }
         }
-        let h = self.voxel_size;
         let sigma = p.sigma;
-        let d_max = *self.d_max.get_or_insert_with(|| {
-            (DEFAULT_DMAX_VOXELS * h).max(sigma.map_or(0.0, |s| DEFAULT_DMAX_SIGMAS * s))
-        });
-        let params = FusionParams {
-            voxel_size: h,
-            d_max,
-            cos_max: self.cos_max,
-            taper: TAPER_VOXELS * h,
-            max_hole: self.max_hole.unwrap_or(DEFAULT_HOLE_DMAX * d_max),
+        let d_max = match self.d_max {
+            Some(d) => d,
+            None => *self.d_max.insert(self.default_d_max(sigma)),
         };
+        let params = self.params_at(d_max);
         let patch = Patch {
             vertices: p.vertices,
             faces: p.faces,
