@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 import time
 from typing import Any
@@ -99,20 +100,17 @@ def memory_size(text: str) -> float:
     t = text.strip()
     if t.lower() in ("inf", "none", "off"):
         return float("inf")
-    unit = t[-1:].upper() if t[-1:].isalpha() else ""
-    if t.upper().endswith(("IB", "B")) and len(t) > 1:
-        raise argparse.ArgumentTypeError(
-            f"{text!r}: write the size as a number with K, M, G or T (e.g. 8G), or 'inf'"
-        )
+    m = re.fullmatch(r"(.+?)([KMGT]?)", t, re.IGNORECASE)
     try:
-        value = float(t[: len(t) - len(unit)] if unit else t)
+        value = float(m.group(1)) if m else float("nan")
     except ValueError:
         value = float("nan")
-    if unit not in _UNITS or not value > 0:
+    if not value > 0:
         raise argparse.ArgumentTypeError(
             f"{text!r} is not a memory size: expected a positive number of bytes with an "
             "optional K, M, G or T (powers of 1024), e.g. 8G, or 'inf'"
         )
+    unit = m.group(2).upper() if m else ""
     return value * _UNITS[unit]
 
 

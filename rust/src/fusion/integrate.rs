@@ -308,12 +308,12 @@ type ClosedPatch<'a> = (std::borrow::Cow<'a, [[u32; 3]]>, Vec<[f32; 3]>, Vec<f64
 fn closed_patch<'a>(params: &FusionParams, patch: &Patch<'a>) -> (ClosedPatch<'a>, usize) {
     let (vs, fs) = (patch.vertices, patch.faces);
     let vf = VertexFaces::new(vs.len(), fs);
-    let (closed, non_manifold) = closed_from(params, patch, fs.into(), vf);
+    let (closed, non_manifold) = closed_from(params, patch, fs.into(), &vf);
     if !non_manifold {
         return (closed, 0);
     }
     // duplicate faces make their edges non-manifold: only then look for them
-    let dup = duplicate_faces(fs, &VertexFaces::new(vs.len(), fs));
+    let dup = duplicate_faces(fs, &vf);
     if dup.is_empty() {
         return (closed, 0);
     }
@@ -328,7 +328,7 @@ fn closed_patch<'a>(params: &FusionParams, patch: &Patch<'a>) -> (ClosedPatch<'a
         .map(|f| *f.0)
         .collect();
     let vf = VertexFaces::new(vs.len(), &kept);
-    (closed_from(params, patch, kept.into(), vf).0, dup.len())
+    (closed_from(params, patch, kept.into(), &vf).0, dup.len())
 }
 
 /// [`closed_patch`] of `patch` with faces `fs` (vertex→corner table `vf`), and
@@ -337,13 +337,15 @@ fn closed_from<'a>(
     params: &FusionParams,
     patch: &Patch<'a>,
     fs: std::borrow::Cow<'a, [[u32; 3]]>,
-    vf: VertexFaces,
+    vf: &VertexFaces,
 ) -> (ClosedPatch<'a>, bool) {
-    let (faces, vf) = closed_faces(params, patch.vertices, fs, vf);
+    let (faces, filled) = closed_faces(params, patch.vertices, fs, vf);
     let closed = Patch {
         faces: &faces,
         ..*patch
     };
+    // (the table is of the faces before the holes were closed)
+    let vf = if filled { None } else { Some(vf) };
     let (normals, vw, non_manifold) = normals_and_weights(params, &closed, vf);
     ((faces, normals, vw), non_manifold)
 }
@@ -376,24 +378,24 @@ fn duplicate_faces(fs: &[[u32; 3]], vf: &VertexFaces) -> Vec<usize> {
         .collect()
 }
 
-/// `fs` with the patch's small holes closed (see [`small_hole_fills`]); `vf` is
-/// their vertex→corner table, returned when still theirs.
+/// `fs` with the patch's small holes closed (see [`small_hole_fills`]; `vf` is
+/// their vertex→corner table), and whether any were.
 fn closed_faces<'a>(
     params: &FusionParams,
     vs: &[[f32; 3]],
     fs: std::borrow::Cow<'a, [[u32; 3]]>,
-    vf: VertexFaces,
-) -> (std::borrow::Cow<'a, [[u32; 3]]>, Option<VertexFaces>) {
+    vf: &VertexFaces,
+) -> (std::borrow::Cow<'a, [[u32; 3]]>, bool) {
     if params.max_hole.is_nan() || params.max_hole <= 0.0 {
-        return (fs, Some(vf));
+        return (fs, false);
     }
-    let fills = small_hole_fills(vs, &fs, &vf, params.max_hole);
+    let fills = small_hole_fills(vs, &fs, vf, params.max_hole);
     if fills.is_empty() {
-        return (fs, Some(vf));
+        return (fs, false);
     }
     let mut all = fs.into_owned();
     all.extend(fills);
-    (all.into(), None)
+    (all.into(), true)
 }
 
 /// The patch's vertex normals at the voxel scale `#V × 3` and vertex weights `#V`
@@ -402,20 +404,27 @@ fn closed_faces<'a>(
 fn normals_and_weights(
     params: &FusionParams,
     patch: &Patch<'_>,
-    vf: Option<VertexFaces>,
+    vf: Option<&VertexFaces>,
 ) -> (Vec<[f32; 3]>, Vec<f64>, bool) {
     let (vs, fs) = (patch.vertices, patch.faces);
     let h = params.voxel_size;
     // independent steps run side by side (the graph and the taper are partly serial),
     // from one vertex→corner table
-    let vf = vf.unwrap_or_else(|| VertexFaces::new(vs.len(), fs));
+    let own;
+    let vf = match vf {
+        Some(vf) => vf,
+        None => {
+            own = VertexFaces::new(vs.len(), fs);
+            &own
+        }
+    };
     let (normals, graph) = rayon::join(
         || {
             let mut n = vec![[0.0f32; 3]; vs.len()];
-            vertex_normals_into(vs, fs, &vf, &mut n);
+            vertex_normals_into(vs, fs, vf, &mut n);
             n
         },
-        || EdgeGraph::with_median_edge(vs, fs, &vf),
+        || EdgeGraph::with_median_edge(vs, fs, vf),
     );
     // Beyond the paper: normals at the voxel scale. Eq. 1 normals of a patch sampled
     // much finer than the voxels are as noisy as its samples, and their normal
@@ -538,12 +547,10 @@ fn patch_candidates_in_runs(
     // a large patch is prepared in runs of triangles, whose candidates are merged
     let run_triangles = run_triangles.max(1);
     let keep_zero = fs.len() > run_triangles;
+    let at = (h, dmax, keep_zero);
     let runs: Vec<Vec<TaskOut>> = fs
         .chunks(run_triangles)
-        .map(|part| {
-            let at = (h, dmax, keep_zero);
-            run_candidates(part, vs, &normals, &vw, at, scratch, &mut report)
-        })
+        .map(|part| run_candidates(part, vs, &normals, &vw, at, scratch, &mut report))
         .collect::<Result<_>>()?;
     report.visits = runs.iter().flatten().map(|c| c.1).sum();
     report.solves = runs.iter().flatten().map(|c| c.2).sum();
@@ -682,14 +689,17 @@ pub struct MemoryEstimate {
     pub voxels: f64,
     /// bytes for the prepared triangles, the candidates and the grid's growth
     pub bytes: f64,
+    /// of `bytes`, those of the prepared triangles (which the voxel size does not
+    /// change)
+    pub triangle_bytes: f64,
 }
 
 /// Bytes per prepared triangle (its prism, its voxel box and its region bins).
-pub(crate) const TRIANGLE_BYTES: usize =
+const TRIANGLE_BYTES: usize =
     std::mem::size_of::<Option<Prep>>() + std::mem::size_of::<VoxelBox>() + 16;
 /// Bytes per voxel of a patch's envelope: its candidate, and the grid's growth
 /// (blocks are allocated whole around a curved shell, so more than 12 B per voxel).
-pub(crate) const VOXEL_BYTES: usize = std::mem::size_of::<(u16, Cand)>() + 24;
+const VOXEL_BYTES: usize = std::mem::size_of::<(u16, Cand)>() + 24;
 
 /// Estimate the memory [`patch_candidates`] and [`fuse_candidates`] take for `patch`
 /// (nothing allocated; the area of a large patch from a sample of 16k faces): the
@@ -732,10 +742,12 @@ pub fn memory_estimate(params: &FusionParams, patch: &Patch<'_>) -> MemoryEstima
     } else {
         (fs.len(), 1.0)
     };
+    let triangle_bytes = prepared as f64 * TRIANGLE_BYTES as f64;
     MemoryEstimate {
         area,
         voxels,
-        bytes: prepared as f64 * TRIANGLE_BYTES as f64 + copies * voxels * VOXEL_BYTES as f64,
+        bytes: triangle_bytes + copies * voxels * VOXEL_BYTES as f64,
+        triangle_bytes,
     }
 }
 

@@ -193,8 +193,7 @@ impl Fusion {
             return Ok(est.bytes);
         }
         let h = params.voxel_size;
-        let tri = integrate::TRIANGLE_BYTES as f64
-            * patch.faces.len().min(integrate::RUN_TRIANGLES) as f64;
+        let tri = est.triangle_bytes;
         let room = budget - pending - tri;
         let advice = if room > 0.0 {
             // the envelope's voxels grow as 1/h² (d_max ∝ h) to 1/h³ (d_max fixed)
