@@ -412,6 +412,51 @@ def test_usd_time_sampled_points(tmp_path: Path) -> None:
     assert listing(out) == ["anim.usda", "anim.usdc", "skin.png"]
 
 
+def test_usd_stage_metadata(tmp_path: Path) -> None:
+    """The stage says its unit, up axis and rate, so Blender and other importers
+    neither shrink the figure 100× (USD's default is centimetres) nor retime it;
+    the primvar reader's varname is typed as the UsdPreviewSurface schema says."""
+    pytest.importorskip("pxr")
+    from pxr import Sdf, Usd, UsdGeom
+
+    from layeranim_rs.io.usd_export import export_usd
+
+    mesh, mesh_path = textured(tmp_path)
+    p = tmp_path / "m.usda"
+    export_usd(p, mesh, frames(mesh, 2), fps=24.0, mesh_path=mesh_path, progress=False)
+    stage = Usd.Stage.Open(str(p))
+    assert UsdGeom.GetStageMetersPerUnit(stage) == 1.0
+    assert stage.HasAuthoredMetadata("metersPerUnit")
+    assert UsdGeom.GetStageUpAxis(stage) == UsdGeom.Tokens.y
+    assert stage.GetTimeCodesPerSecond() == 24.0
+    assert stage.GetFramesPerSecond() == 24.0
+    reader = stage.GetPrimAtPath("/root/material/st_reader")
+    assert reader.GetAttribute("inputs:varname").GetTypeName() == Sdf.ValueTypeNames.String
+    q = tmp_path / "mm.usdc"
+    export_usd(
+        q,
+        mesh,
+        frames(mesh, 2),
+        mesh_path=mesh_path,
+        meters_per_unit=0.001,
+        up_axis="z",
+        progress=False,
+    )
+    stage = Usd.Stage.Open(str(q))
+    assert UsdGeom.GetStageMetersPerUnit(stage) == 0.001
+    assert UsdGeom.GetStageUpAxis(stage) == UsdGeom.Tokens.z
+    for bad in ({"meters_per_unit": 0.0}, {"meters_per_unit": float("nan")}, {"up_axis": "x"}):
+        with pytest.raises(ValueError):
+            export_usd(
+                tmp_path / "bad.usda", cylinder(), frames(cylinder(), 2), progress=False, **bad
+            )
+    assert not (tmp_path / "bad.usda").exists()
+    # OpenUSD's own validators (the ones behind usdchecker) find nothing to flag
+    validation = pytest.importorskip("pxr.UsdValidation")
+    ctx = validation.ValidationContext(validation.ValidationRegistry().GetOrLoadAllValidators())
+    assert [e.GetName() for e in ctx.Validate(Usd.Stage.Open(str(p)))] == []
+
+
 def test_usd_bad_input(tmp_path: Path) -> None:
     from layeranim_rs.io.usd_export import export_usd, usd_available
 

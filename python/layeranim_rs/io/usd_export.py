@@ -9,7 +9,12 @@ counts and indices, ``points`` and ``extent`` sampled at every frame (time code
 ``start + k``, ``timeCodesPerSecond`` = fps), UVs as the face-varying indexed primvar
 ``st`` (the OBJ-style ``uv_faces``), and, when the mesh has a texture, a
 ``UsdPreviewSurface`` material reading it (the image is copied beside the file).
-The stage is +Y up. Written to a temporary file and renamed (atomic).
+
+Stage metadata, so other tools import at the right size and rate: ``upAxis`` (``Y``
+unless told), ``metersPerUnit`` (1.0: the project's lengths are metres; a bundle's
+units set it otherwise) and ``timeCodesPerSecond`` = ``framesPerSecond`` = the clip's
+rate. Without ``metersPerUnit`` USD assumes centimetres, and Blender imports a 1.8 m
+figure 1.8 cm tall. Written to a temporary file and renamed (atomic).
 """
 
 from __future__ import annotations
@@ -59,17 +64,26 @@ def export_usd(
     start: int = 1,
     texture: Texture | str | os.PathLike[str] | None = None,
     mesh_path: str | os.PathLike[str] | None = None,
-    meters_per_unit: float | None = None,
+    meters_per_unit: float = 1.0,
+    up_axis: str = "Y",
     progress: bool | None = None,
 ) -> int:
     """Write ``mesh`` animated by ``frames`` (``(F, #V, 3)`` or an iterable of
-    ``(#V, 3)``) to a USD file; returns the number of frames written."""
+    ``(#V, 3)``) to a USD file; returns the number of frames written.
+
+    ``meters_per_unit``: the length of one unit of the positions in metres (1.0 for
+    metres, 0.001 for millimetres); ``up_axis``: ``"Y"`` or ``"Z"``."""
     Gf, Sdf, Usd, UsdGeom, UsdShade, Vt = _pxr()
     out = Path(path)
     if out.suffix.lower() not in {".usda", ".usdc", ".usd"}:
         raise ValueError(f"{out}: USD suffix must be .usda, .usdc or .usd")
     if not (np.isfinite(fps) and fps > 0):
         raise ValueError(f"fps must be finite and > 0, got {fps}")
+    if not (np.isfinite(meters_per_unit) and meters_per_unit > 0):
+        raise ValueError(f"meters_per_unit must be finite and > 0, got {meters_per_unit}")
+    up = str(up_axis).upper()
+    if up not in {"Y", "Z"}:
+        raise ValueError(f"up_axis must be 'Y' or 'Z' (USD has no other), got {up_axis!r}")
     folder = out.parent if str(out.parent) else Path(".")
     if not folder.is_dir():
         raise FileNotFoundError(f"{out}: folder {folder} does not exist")
@@ -81,9 +95,8 @@ def export_usd(
     made_texture: Path | None = None
     try:
         stage = Usd.Stage.CreateNew(tmp)
-        UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
-        if meters_per_unit is not None:
-            UsdGeom.SetStageMetersPerUnit(stage, float(meters_per_unit))
+        UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y if up == "Y" else UsdGeom.Tokens.z)
+        UsdGeom.SetStageMetersPerUnit(stage, float(meters_per_unit))
         stage.SetTimeCodesPerSecond(float(fps))
         stage.SetFramesPerSecond(float(fps))
         root = UsdGeom.Xform.Define(stage, "/root")
@@ -152,7 +165,9 @@ def _material(stage: Any, geom: Any, image: str, Sdf: Any, UsdShade: Any) -> Non
     surf.CreateInput("metallic", Sdf.ValueTypeNames.Float).Set(0.0)
     reader = UsdShade.Shader.Define(stage, "/root/material/st_reader")
     reader.CreateIdAttr("UsdPrimvarReader_float2")
-    reader.CreateInput("varname", Sdf.ValueTypeNames.Token).Set("st")
+    # UsdPrimvarReader's varname is a string input in the UsdPreviewSurface schema
+    # (a token there is flagged by usdchecker as a mismatched property type).
+    reader.CreateInput("varname", Sdf.ValueTypeNames.String).Set("st")
     img = UsdShade.Shader.Define(stage, "/root/material/texture")
     img.CreateIdAttr("UsdUVTexture")
     img.CreateInput("file", Sdf.ValueTypeNames.Asset).Set(f"./{image}")
