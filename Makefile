@@ -65,7 +65,7 @@ fmt:  ## format Rust and Python sources
 
 bench: develop  ## benchmarks (by hand, not in CI): Rust kernels, then the Python table
 	cargo bench --no-default-features
-	$(PY) -m pip install -q trimesh
+	$(PY) -m pip install -q trimesh py-dem-bones
 	$(PY) -m layeranim_rs.bench
 
 clean:  ## remove build products and the venv

@@ -24,6 +24,7 @@ _COMMANDS = [
     "calibrate",
     "build",
     "animate",
+    "skin",
     "skeleton",
     "motion",
     "bundle",
