@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from layeranim_rs._core import Pose, Skeleton, sample_rotation_track, sample_vector_track
+from layeranim_rs.io import registry
 
 #: Length units → metres, for the ``scale`` options (``scale=UNITS["cmu"]`` converts a
 #: CMU BVH to metres).
@@ -95,6 +96,22 @@ class Motion:
         self.end_sites = end_sites
         self.source = source
 
+    @classmethod
+    def from_arrays(cls, arrays: dict[str, Any], source: str | None = None) -> Motion:
+        """A clip from a motion reader's arrays (``io/registry.py``: ``skeleton``,
+        ``local_rotations``, ``root_translations``, ``frame_time`` and optionally
+        ``local_translations``, ``channels``, ``end_sites``)."""
+        return cls(
+            arrays["skeleton"],
+            arrays["local_rotations"],
+            arrays["root_translations"],
+            arrays["frame_time"],
+            arrays.get("local_translations"),
+            arrays.get("channels"),
+            arrays.get("end_sites"),
+            source,
+        )
+
     @property
     def frames(self) -> int:
         """Number of frames."""
@@ -169,58 +186,14 @@ class Motion:
 
 
 def load_motion(path: str | os.PathLike[str], scale: float | str = 1.0) -> Motion:
-    """Read a clip: BVH (``.bvh``) or key-frame JSON (``.json``). ``scale`` multiplies
-    every length (a number or a unit name of :data:`UNITS`, giving metres)."""
-    p = Path(path)
-    suffix = p.suffix.lower()
+    """Read a clip: BVH (``.bvh``) or key-frame JSON (``.json``); the reader is chosen
+    by suffix in :mod:`layeranim_rs.io.registry`. ``scale`` multiplies every length (a
+    number or a unit name of :data:`UNITS`, giving metres)."""
     s = resolve_scale(scale)
-    if not p.exists():
-        raise FileNotFoundError(f"{p}: no such file")
-    if suffix == ".bvh":
-        from layeranim_rs.io import bvh
-
-        d: dict[str, Any] = bvh.read(p, scale=s)
-        return Motion(
-            d["skeleton"],
-            d["local_rotations"],
-            d["root_translations"],
-            d["frame_time"],
-            d["local_translations"],
-            d["channels"],
-            d["end_sites"],
-            str(p),
-        )
-    if suffix == ".json":
-        from layeranim_rs.io import keyframes
-
-        return keyframes.read(p, scale=s)
-    raise ValueError(f"{p}: unknown motion format {suffix!r}; known: .bvh, .json")
+    return Motion.from_arrays(registry.load("motion", path, scale=s), source=str(Path(path)))
 
 
 def save_motion(motion: Motion, path: str | os.PathLike[str], scale: float | str = 1.0) -> None:
     """Write a clip atomically: ``.bvh`` or key-frame ``.json``. Lengths are divided by
     ``scale`` (so ``scale`` undoes the one given to :func:`load_motion`)."""
-    p = Path(path)
-    s = resolve_scale(scale)
-    suffix = p.suffix.lower()
-    if suffix == ".bvh":
-        from layeranim_rs.io import bvh
-
-        bvh.write(
-            p,
-            motion.skeleton,
-            motion.local_rotations,
-            motion.root_translations,
-            motion.frame_time,
-            motion.local_translations,
-            motion.channels,
-            motion.end_sites,
-            scale=s,
-        )
-        return
-    if suffix == ".json":
-        from layeranim_rs.io import keyframes
-
-        keyframes.write(p, motion, scale=s)
-        return
-    raise ValueError(f"{p}: unknown motion format {suffix!r}; known: .bvh, .json")
+    registry.save("motion", path, motion, scale=resolve_scale(scale))

@@ -16,10 +16,10 @@ from pathlib import Path
 import numpy as np
 
 from layeranim_rs import TriMesh
+from layeranim_rs.io.bundle import Bundle, load_bundle, save_bundle
 from layeranim_rs.io.gltf_export import export_glb
 from layeranim_rs.io.pc2 import read_pc2, write_pc2
 from layeranim_rs.io.texture import Texture
-from layeranim_rs.pipeline.bundle import Bundle, load_bundle, save_bundle
 
 
 def _subject() -> tuple[TriMesh, Texture | None, str]:

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from layeranim_rs.io.registry import formats
+
 
 def register(sub: Any) -> None:
     p = sub.add_parser(
@@ -23,7 +25,7 @@ def register(sub: Any) -> None:
     p.add_argument(
         "--format",
         default=None,
-        choices=["obj", "pc2", "glb", "usd"],
+        choices=[f.name for f in formats("animation", "save")],
         help="output format (default: from the output suffix; a folder means obj)",
     )
     p.add_argument("--frames", metavar="A:B[:STEP]", help="frames to export (default all)")
@@ -45,9 +47,10 @@ def register(sub: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    from layeranim_rs.io.bundle import load_bundle
+    from layeranim_rs.io.registry import animation_format_of
     from layeranim_rs.motion import load_motion, resolve_scale
     from layeranim_rs.pipeline.animate import export_animation, parse_frames
-    from layeranim_rs.pipeline.bundle import load_bundle
     from layeranim_rs.pipeline.layered import from_bundle
 
     model = from_bundle(load_bundle(args.bundle), args.bundle)
@@ -56,13 +59,7 @@ def run(args: argparse.Namespace) -> int:
         motion = motion.resample(args.fps)
     frames = parse_frames(args.frames, motion.frames)
     out = Path(args.output)
-    fmt = args.format or {
-        ".pc2": "pc2",
-        ".glb": "glb",
-        ".usd": "usd",
-        ".usda": "usd",
-        ".usdc": "usd",
-    }.get(out.suffix.lower(), "obj")
+    fmt = args.format or animation_format_of(out)
     written = export_animation(model, motion, out, fmt, frames, control_only=args.control_only)
     print(f"{len(frames)} frames → " + ", ".join(str(p) for p in written))
     return 0

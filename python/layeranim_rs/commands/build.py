@@ -72,9 +72,9 @@ def load_highres(path: Path, voxel_size: float | None) -> Any:
 
 def run(args: argparse.Namespace) -> int:
     import layeranim_rs as la
-    from layeranim_rs.io.skeletons import load_skeleton
+    from layeranim_rs.io import load_skeleton
+    from layeranim_rs.io.bundle import save_bundle
     from layeranim_rs.io.texture import texture_of
-    from layeranim_rs.pipeline.bundle import save_bundle
     from layeranim_rs.pipeline.layered import build, to_bundle
 
     src = Path(args.input)

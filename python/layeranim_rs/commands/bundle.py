@@ -10,8 +10,8 @@ from typing import Any
 
 from layeranim_rs.io import save_mesh
 from layeranim_rs.io.atomic import write_bytes
+from layeranim_rs.io.bundle import Bundle, load_bundle
 from layeranim_rs.io.obj_sequence import frame_mesh_template
-from layeranim_rs.pipeline.bundle import Bundle, load_bundle
 
 
 def register(sub: Any) -> None:

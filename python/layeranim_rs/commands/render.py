@@ -179,8 +179,8 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("--frames needs --motion")
     if args.motion and str(args.mesh).lower().endswith(".lam"):
         # a layered model: the motion (retargeted) deforms the high-res mesh
+        from layeranim_rs.io.bundle import load_bundle
         from layeranim_rs.motion import load_motion
-        from layeranim_rs.pipeline.bundle import load_bundle
         from layeranim_rs.pipeline.layered import from_bundle
 
         model = from_bundle(load_bundle(args.mesh), args.mesh)

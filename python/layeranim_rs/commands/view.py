@@ -68,8 +68,8 @@ def _bundle_session(args: argparse.Namespace) -> Any:
     skeleton, the control model (its deformer) and the high-res mesh (its binding)."""
     import numpy as np
 
+    from layeranim_rs.io.bundle import load_bundle
     from layeranim_rs.motion import load_motion
-    from layeranim_rs.pipeline.bundle import load_bundle
     from layeranim_rs.pipeline.layered import from_bundle
     from layeranim_rs.render import parse_size
     from layeranim_rs.web.adapter import motion_to_simple

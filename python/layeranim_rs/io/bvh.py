@@ -451,3 +451,40 @@ def write(
     values = np.stack(cols, axis=1) if cols else np.zeros((frames, 0))
     out.extend(" ".join(map(repr, row)) for row in values.tolist())
     write_bytes(path, ("\n".join(out) + "\n").encode("ascii"))
+
+
+# The registry's verbs (io/registry.py): a BVH file as a motion or as a skeleton.
+
+
+def load_motion(path: str | os.PathLike[str], scale: float = 1.0) -> dict[str, Any]:
+    """A BVH clip as the motion arrays (:func:`read`)."""
+    return read(path, scale=scale)
+
+
+def save_motion(motion: Any, path: str | os.PathLike[str], scale: float = 1.0) -> None:
+    """Write the motion arrays of ``motion`` (a :class:`~layeranim_rs.motion.Motion`
+    or anything with its attributes) as BVH."""
+    write(
+        path,
+        motion.skeleton,
+        motion.local_rotations,
+        motion.root_translations,
+        motion.frame_time,
+        motion.local_translations,
+        motion.channels,
+        motion.end_sites,
+        scale=scale,
+    )
+
+
+def load_skeleton(path: str | os.PathLike[str], scale: float = 1.0) -> Skeleton:
+    """The hierarchy of a BVH file (its frames are read and checked too)."""
+    s: Skeleton = read(path, scale=scale)["skeleton"]
+    return s
+
+
+def save_skeleton(skeleton: Skeleton, path: str | os.PathLike[str], scale: float = 1.0) -> None:
+    """The hierarchy with one frame: the rest pose."""
+    rot = skeleton.rest_rotations[None]
+    root = skeleton.rest_offsets[skeleton.root][None]
+    write(path, skeleton, np.ascontiguousarray(rot), root, 1.0 / 30, scale=scale)

@@ -463,3 +463,10 @@ def _identity_view(buf: _Buffer, count: int) -> int:
     buf.size += nbytes
     buf.views.append({"buffer": 0, "byteOffset": offset, "byteLength": nbytes})
     return len(buf.views) - 1
+
+
+def save_animation(
+    mesh: TriMesh, frames: Any, path: str | os.PathLike[str], **options: Any
+) -> list[Path]:
+    """The registry's writer (io/registry.py): :func:`export_glb`, returning ``[path]``."""
+    return [export_glb(path, mesh, frames, **options).path]

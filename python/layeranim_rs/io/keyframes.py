@@ -19,7 +19,7 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
@@ -33,9 +33,6 @@ from layeranim_rs._core import (
 from layeranim_rs.io import skeleton_json
 from layeranim_rs.io.atomic import write_bytes
 from layeranim_rs.io.jsonutil import fail, load_json, numbers
-
-if TYPE_CHECKING:
-    from layeranim_rs.motion import Motion
 
 FORMAT = "layeranim.keyframes"
 VERSION = 1
@@ -55,10 +52,10 @@ def _times(p: Path, text: str, track: Any, what: str) -> list[float]:
     return [r[0] for r in t]
 
 
-def read(path: str | os.PathLike[str], scale: float = 1.0) -> Motion:
-    """Read a key-frame JSON file into a :class:`~layeranim_rs.motion.Motion`."""
-    from layeranim_rs.io import load_skeleton
-    from layeranim_rs.motion import Motion
+def load(path: str | os.PathLike[str], scale: float = 1.0) -> dict[str, Any]:
+    """Read a key-frame JSON file into the arrays of a
+    :class:`~layeranim_rs.motion.Motion` (the keys of :func:`layeranim_rs.io.bvh.read`)."""
+    from layeranim_rs.io.registry import load_skeleton
 
     p = Path(path)
     obj, text = load_json(p)
@@ -142,17 +139,25 @@ def read(path: str | os.PathLike[str], scale: float = 1.0) -> Motion:
                 lt[:, j] = sample_vector_track(t, np.ascontiguousarray(v), at)
     except InvalidInputError as err:
         raise fail(p, text, "times", str(err)) from None
-    return Motion(skel, rot, rt, 1.0 / fps, lt, source=str(p))
+    return {
+        "skeleton": skel,
+        "frame_time": 1.0 / fps,
+        "local_rotations": rot,
+        "root_translations": rt,
+        "local_translations": lt,
+    }
 
 
-def to_object(motion: Motion, scale: float = 1.0) -> dict[str, Any]:
-    """Every frame as a key (lossless)."""
+def to_object(motion: Any, scale: float = 1.0) -> dict[str, Any]:
+    """Every frame as a key (lossless). ``motion``: a :class:`~layeranim_rs.motion.Motion`
+    or anything with its ``skeleton``, ``frame_time``, ``local_rotations``,
+    ``root_translations`` and ``local_translations``."""
     skel: Skeleton = motion.skeleton
-    times = [i * motion.frame_time for i in range(motion.frames)]
+    times = [i * motion.frame_time for i in range(len(motion.local_rotations))]
     obj: dict[str, Any] = {
         "format": FORMAT,
         "version": VERSION,
-        "fps": motion.fps,
+        "fps": 1.0 / motion.frame_time,
         "skeleton": skeleton_json.to_object(skel, scale=scale),
         "root": {"times": times, "translations": (motion.root_translations / scale).tolist()},
         "tracks": {
@@ -169,6 +174,6 @@ def to_object(motion: Motion, scale: float = 1.0) -> dict[str, Any]:
     return obj
 
 
-def write(path: str | os.PathLike[str], motion: Motion, scale: float = 1.0) -> None:
+def save(motion: Any, path: str | os.PathLike[str], scale: float = 1.0) -> None:
     """Write a key-frame JSON file atomically (every frame a key)."""
     write_bytes(path, (json.dumps(to_object(motion, scale)) + "\n").encode())

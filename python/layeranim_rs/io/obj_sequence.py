@@ -197,3 +197,25 @@ def export_pc2_with_obj(
         if not mtl_existed and mtl.exists():
             created.append(mtl)
     return obj, pc2
+
+
+# The registry's writers (io/registry.py). OBJ and PC2 store frame numbers only, so an
+# ``fps`` option (which the other animation formats take) is accepted and dropped: the
+# rate is the player's.
+
+
+def save_pc2_animation(
+    mesh: TriMesh, frames: Any, path: str | os.PathLike[str], **options: Any
+) -> list[Path]:
+    """:func:`export_pc2_with_obj`, returning ``[pc2, obj]`` (main file first)."""
+    options.pop("fps", None)
+    obj, pc2 = export_pc2_with_obj(path, mesh, frames, **options)
+    return [pc2, obj]
+
+
+def save_obj_animation(
+    mesh: TriMesh, frames: Any, folder: str | os.PathLike[str], **options: Any
+) -> list[Path]:
+    """:func:`export_obj_sequence`: the OBJ files in order."""
+    options.pop("fps", None)
+    return export_obj_sequence(folder, mesh, frames, **options)

@@ -165,3 +165,11 @@ def _material(stage: Any, geom: Any, image: str, Sdf: Any, UsdShade: Any) -> Non
     )
     mat.CreateSurfaceOutput().ConnectToSource(surf.ConnectableAPI(), "surface")
     UsdShade.MaterialBindingAPI.Apply(geom.GetPrim()).Bind(mat)
+
+
+def save_animation(
+    mesh: TriMesh, frames: Any, path: str | os.PathLike[str], **options: Any
+) -> list[Path]:
+    """The registry's writer (io/registry.py): :func:`export_usd`, returning ``[path]``."""
+    export_usd(path, mesh, frames, **options)
+    return [Path(path)]

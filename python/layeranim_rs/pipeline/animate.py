@@ -8,9 +8,11 @@ import os
 from pathlib import Path
 from typing import Any
 
+from layeranim_rs.io import registry
 from layeranim_rs.pipeline.layered import LayeredModel
 
-FORMATS = ("obj", "pc2", "glb", "usd")
+#: The animation formats by name (the writers are chosen in io/registry.py).
+FORMATS = tuple(f.name for f in registry.formats("animation", "save"))
 
 
 def parse_frames(text: str | None, n: int) -> range:
@@ -47,9 +49,6 @@ def export_animation(
     """Deform the model through ``frames`` of ``motion`` (already on the model's
     skeleton) and write ``fmt`` to ``out`` (a file, or a folder for ``obj``).
     Returns the files written."""
-    from layeranim_rs.io.gltf_export import export_glb
-    from layeranim_rs.io.obj_sequence import export_obj_sequence, export_pc2_with_obj
-
     if fmt not in FORMATS:
         raise ValueError(f"unknown format {fmt!r}; known: {', '.join(FORMATS)}")
     frames = frames if frames is not None else range(motion.frames)
@@ -63,23 +62,9 @@ def export_animation(
             yield (c if control_only else h).copy()
 
     out = Path(out)
-    if fmt == "obj":
-        return export_obj_sequence(out, mesh, gen(), texture=texture, progress=progress)
+    options: dict[str, Any] = {"fps": fps, "texture": texture, "progress": progress}
     if fmt == "pc2":
-        obj, pc2 = export_pc2_with_obj(
-            out,
-            mesh,
-            gen(),
-            start_frame=float(frames.start),
-            sample_rate=float(step),
-            texture=texture,
-            progress=progress,
-        )
-        return [obj, pc2]
-    if fmt == "glb":
-        export_glb(out, mesh, gen(), fps=fps, texture=texture, progress=progress)
-        return [out]
-    from layeranim_rs.io.usd_export import export_usd
-
-    export_usd(out, mesh, gen(), fps=fps, texture=texture)
-    return [out]
+        options.update(start_frame=float(frames.start), sample_rate=float(step))
+    written = registry.save("animation", out, mesh, gen(), format=fmt, **options)
+    # this function has always named the rest-pose OBJ before the PC2 it goes with
+    return written[::-1] if fmt == "pc2" else written

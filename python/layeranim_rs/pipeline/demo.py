@@ -33,9 +33,9 @@ def run_demo(
 ) -> dict[str, Any]:
     import layeranim_rs as la
     from layeranim_rs.fusion import decimate, fuse
+    from layeranim_rs.io.bundle import save_bundle
     from layeranim_rs.motion import load_motion
     from layeranim_rs.pipeline.animate import export_animation
-    from layeranim_rs.pipeline.bundle import save_bundle
     from layeranim_rs.pipeline.layered import build, to_bundle
     from layeranim_rs.pipeline.library import demo_subject
     from layeranim_rs.render import control_triangle_colors, render_frames, render_mesh, save_png

@@ -45,7 +45,7 @@ class LayeredModel:
     skeleton_binding: Any  # SkeletonBinding
     surface_binding: Any  # SurfaceBinding
     deformer: str = "joint_plane"
-    texture: Any = None  # layeranim_rs.pipeline.bundle.Texture
+    texture: Any = None  # layeranim_rs.io.bundle.Texture
     units: str = "m"
     provenance: dict[str, Any] = field(default_factory=dict)
 
@@ -163,9 +163,9 @@ def build(
 
 
 def to_bundle(model: LayeredModel, metadata: dict[str, Any] | None = None) -> Any:
-    """The model as a :class:`~layeranim_rs.pipeline.bundle.Bundle`."""
+    """The model as a :class:`~layeranim_rs.io.bundle.Bundle`."""
     from layeranim_rs.io import skeleton_json
-    from layeranim_rs.pipeline.bundle import Bundle
+    from layeranim_rs.io.bundle import Bundle
 
     sb = model.surface_binding
     surface = {

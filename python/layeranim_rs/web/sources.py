@@ -42,7 +42,7 @@ def open_source(path: str | os.PathLike[str]) -> Source:
     p = Path(path)
     if p.suffix.lower() == ".lam":
         from layeranim_rs.io import skeleton_json
-        from layeranim_rs.pipeline.bundle import load_bundle
+        from layeranim_rs.io.bundle import load_bundle
 
         b = load_bundle(p)
         sk = skeleton_json.from_object(b.skeleton, p, "") if b.skeleton is not None else None
