@@ -185,12 +185,33 @@ class Motion:
         )
 
 
-def load_motion(path: str | os.PathLike[str], scale: float | str = 1.0) -> Motion:
-    """Read a clip: BVH (``.bvh``) or key-frame JSON (``.json``); the reader is chosen
-    by suffix in :mod:`layeranim_rs.io.registry`. ``scale`` multiplies every length (a
-    number or a unit name of :data:`UNITS`, giving metres)."""
+def load_motion(
+    path: str | os.PathLike[str],
+    scale: float | str = 1.0,
+    animation: int | str | None = None,
+    fps: float | None = None,
+) -> Motion:
+    """Read a clip: BVH (``.bvh``), key-frame JSON (``.json``) or a glTF animation
+    (``.glb``/``.gltf``); the reader is chosen by suffix in
+    :mod:`layeranim_rs.io.registry`. ``scale`` multiplies every length (a number or a
+    unit name of :data:`UNITS`, giving metres).
+
+    glTF only: ``animation`` picks one of the file's animations by index or name (default
+    the first; :func:`layeranim_rs.io.gltf.animations` lists them) and ``fps`` is the
+    rate its channels are sampled at (default 30)."""
     s = resolve_scale(scale)
-    return Motion.from_arrays(registry.load("motion", path, scale=s), source=str(Path(path)))
+    fmt = registry.find("motion", path, "load")
+    options: dict[str, Any] = {}
+    for key, value in (("animation", animation), ("fps", fps)):
+        if value is None:
+            continue
+        if fmt.name != "gltf":
+            raise ValueError(
+                f"{path}: {key!r} applies to glTF animations; a {fmt.name} file holds one clip"
+            )
+        options[key] = value
+    arrays = registry.load("motion", path, scale=s, **options)
+    return Motion.from_arrays(arrays, source=str(Path(path)))
 
 
 def save_motion(motion: Motion, path: str | os.PathLike[str], scale: float | str = 1.0) -> None:

@@ -11,16 +11,19 @@ from layeranim_rs.io.registry import formats
 def register(sub: Any) -> None:
     p = sub.add_parser(
         "animate",
-        help="animate a layered model with a BVH or key-frame clip and export it",
+        help="animate a layered model with a BVH, key-frame or glTF clip and export it",
         description=(
-            "Drive the bundle's skeleton with MOTION (BVH or key-frame JSON; retargeted by joint "
-            "names when its skeleton differs), deform the control model and the high-res mesh "
-            "frame by frame, and export: obj (a folder of OBJs), pc2 (point cache + rest-pose "
+            "Drive the bundle's skeleton with MOTION (BVH, key-frame JSON or a glTF animation, "
+            "--animation picking one; retargeted by joint names when its skeleton differs), "
+            "deform the control model and the high-res mesh frame by frame, and export: "
+            "obj (a folder of OBJs), pc2 (point cache + rest-pose "
             "OBJ for Blender's Mesh Cache modifier), glb (glTF morph-target animation) or usd."
         ),
     )
     p.add_argument("bundle", metavar="BUNDLE", help="a .lam layered model")
-    p.add_argument("motion", metavar="MOTION", help="a .bvh or key-frame .json clip")
+    p.add_argument(
+        "motion", metavar="MOTION", help="a .bvh, key-frame .json or glTF (.glb/.gltf) clip"
+    )
     p.add_argument("-o", "--output", required=True, metavar="OUT", help="output file or folder")
     p.add_argument(
         "--format",
@@ -35,6 +38,11 @@ def register(sub: Any) -> None:
         default="1",
         metavar="S",
         help="motion units to metres: a number, or cmu / cm / mm / m",
+    )
+    p.add_argument(
+        "--animation",
+        metavar="NAME|INDEX",
+        help="which animation of a glTF motion file (default the first; see 'motion info')",
     )
     p.add_argument(
         "--control-only",
@@ -54,7 +62,8 @@ def run(args: argparse.Namespace) -> int:
     from layeranim_rs.pipeline.layered import from_bundle
 
     model = from_bundle(load_bundle(args.bundle), args.bundle)
-    motion = model.prepare_motion(load_motion(args.motion, scale=resolve_scale(args.scale)))
+    clip = load_motion(args.motion, scale=resolve_scale(args.scale), animation=args.animation)
+    motion = model.prepare_motion(clip)
     if args.fps:
         motion = motion.resample(args.fps)
     frames = parse_frames(args.frames, motion.frames)

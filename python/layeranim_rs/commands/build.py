@@ -6,6 +6,8 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+GLTF = (".glb", ".gltf")
+
 
 def register(sub: Any) -> None:
     p = sub.add_parser(
@@ -15,10 +17,16 @@ def register(sub: Any) -> None:
             "Build a layered model: the high-res mesh (a mesh file, or a recording folder / "
             "patch folder that is fused first with --voxel-size), a skeleton and control model "
             "(a library model fitted automatically, or --control and --skeleton), and both "
-            "bindings. Prints both bind reports. Correct the skeleton with 'layeranim fit'."
+            "bindings. A rigged glTF (.glb/.gltf) as SCAN is its own control model and skeleton "
+            "(its mesh at rest, rigid parts below joints included) unless --control/--skeleton "
+            "say otherwise. Prints both bind reports. Correct the skeleton with 'layeranim fit'."
         ),
     )
-    p.add_argument("input", metavar="SCAN", help="mesh file, recording folder or patch folder")
+    p.add_argument(
+        "input",
+        metavar="SCAN",
+        help="mesh file (a rigged .glb/.gltf too), recording folder or patch folder",
+    )
     p.add_argument("-o", "--output", required=True, metavar="BUNDLE", help="output .lam file")
     p.add_argument(
         "--library",
@@ -26,7 +34,11 @@ def register(sub: Any) -> None:
         choices=["biped", "quadruped", "chain"],
         help="library model to fit (default biped)",
     )
-    p.add_argument("--control", metavar="MESH", help="a control model instead of the library's")
+    p.add_argument(
+        "--control",
+        metavar="MESH",
+        help="a control model (mesh or rigged glTF) instead of the library's",
+    )
     p.add_argument("--skeleton", metavar="FILE", help="its skeleton (JSON, BVH, glTF, .mhskel)")
     p.add_argument("--texture", metavar="IMAGE", help="texture image of the high-res mesh")
     p.add_argument("--up", default="y", choices=["y", "z"], help="the scan's up axis (y)")
@@ -81,6 +93,12 @@ def run(args: argparse.Namespace) -> int:
     highres = load_highres(src, args.voxel_size)
     control = la.load_mesh(args.control) if args.control else None
     skeleton = load_skeleton(args.skeleton) if args.skeleton else None
+    # a rigged glTF carries its own control model (its mesh) and skeleton
+    rigged = [Path(f) for f in (args.control, args.input) if f and Path(f).suffix.lower() in GLTF]
+    if control is None and rigged and rigged[0] == src and src.is_file():
+        control = highres
+    if skeleton is None and control is not None and rigged:
+        skeleton = load_skeleton(rigged[0])
     texture = texture_of(highres, src if src.is_file() else None, args.texture)
     model, rep = build(
         highres,

@@ -6,7 +6,8 @@ import argparse
 import json
 from typing import Any
 
-from layeranim_rs.io import load_mesh, mesh_formats
+from layeranim_rs.io import load_mesh
+from layeranim_rs.io.registry import suffixes
 
 
 def register(sub: Any) -> None:
@@ -16,7 +17,8 @@ def register(sub: Any) -> None:
         description=(
             "Print, for each mesh file, its vertex and face counts, bounding box, surface "
             "area, enclosed volume, whether it is watertight, its connected components, "
-            f"boundary loops and non-manifold edges. Formats: {', '.join(mesh_formats())}."
+            "boundary loops and non-manifold edges. "
+            f"Formats: {', '.join(suffixes('mesh', 'load'))}."
         ),
     )
     p.add_argument("meshes", nargs="+", metavar="MESH", help="mesh files")

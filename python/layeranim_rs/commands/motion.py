@@ -6,7 +6,8 @@ import argparse
 import json
 from typing import Any
 
-from layeranim_rs.io import load_skeleton
+from layeranim_rs.io import gltf, load_skeleton
+from layeranim_rs.io.registry import find
 from layeranim_rs.motion import load_motion, resolve_scale, save_motion
 from layeranim_rs.retarget import foot_report, retarget
 
@@ -14,12 +15,22 @@ from layeranim_rs.retarget import foot_report, retarget
 def register(sub: Any) -> None:
     p = sub.add_parser(
         "motion",
-        help="inspect, retarget or convert motion clips (BVH, key-frame JSON)",
-        description="Motion clips: .bvh and key-frame .json.",
+        help="inspect, retarget or convert motion clips (BVH, key-frame JSON, glTF)",
+        description=(
+            "Motion clips: .bvh, key-frame .json, and the animations of a rigged .glb/.gltf "
+            "(read only; pick one with --animation, list them with 'motion info')."
+        ),
     )
     s = p.add_subparsers(dest="motion_command", metavar="ACTION", required=True)
-    i = s.add_parser("info", help="joints, frames, fps, duration, channel orders")
+    i = s.add_parser(
+        "info", help="joints, frames, fps, duration, channel orders (and a glTF's animations)"
+    )
     i.add_argument("file", metavar="FILE")
+    i.add_argument(
+        "--animation",
+        metavar="NAME|INDEX",
+        help="which animation of a glTF file (index or name; default the first)",
+    )
     i.add_argument("--scale", default="1", help="length scale or unit (m, cm, cmu…)")
     i.add_argument("--json", action="store_true", help="one JSON object, for machines")
     r = s.add_parser("retarget", help="retarget a clip onto another skeleton")
@@ -35,15 +46,21 @@ def register(sub: Any) -> None:
     c.add_argument("out", metavar="OUT")
     c.add_argument("--fps", type=float, help="resample to this frame rate (slerp)")
     c.add_argument("--scale", default="1", help="length scale on reading")
+    c.add_argument(
+        "--animation",
+        metavar="NAME|INDEX",
+        help="which animation of a glTF file (index or name; default the first)",
+    )
     p.set_defaults(run=run)
 
 
-def summary(path: str, scale: float = 1.0) -> dict[str, Any]:
-    """The facts ``layeranim motion info`` prints."""
-    m = load_motion(path, scale=scale)
+def summary(path: str, scale: float = 1.0, animation: int | str | None = None) -> dict[str, Any]:
+    """The facts ``layeranim motion info`` prints (for a glTF file, of ``animation``,
+    with the list of its animations under ``animations``)."""
+    m = load_motion(path, scale=scale, animation=animation)
     orders = sorted({o for o in m.channel_orders if o})
     n_ch = sum(len(c) for c in m.channels) if m.channels else None
-    return {
+    out: dict[str, Any] = {
         "path": str(path),
         "joints": len(m.skeleton),
         "frames": m.frames,
@@ -55,11 +72,14 @@ def summary(path: str, scale: float = 1.0) -> dict[str, Any]:
         "per_joint_translations": m.local_translations is not None,
         "rest_size": m.skeleton.size(),
     }
+    if find("motion", path, "load").name == "gltf":
+        out["animations"] = gltf.animations(path)
+    return out
 
 
 def run(args: argparse.Namespace) -> int:
     if args.motion_command == "info":
-        s = summary(args.file, resolve_scale(args.scale))
+        s = summary(args.file, resolve_scale(args.scale), args.animation)
         if args.json:
             print(json.dumps(s))
             return 0
@@ -73,9 +93,15 @@ def run(args: argparse.Namespace) -> int:
         print(f"  channel orders  {', '.join(s['channel_orders']) or '-'}")
         print(f"  joint offsets   {'animated' if s['per_joint_translations'] else 'fixed'}")
         print(f"  rest size       {s['rest_size']:.6g}")
+        for a in s.get("animations", []):
+            name = a["name"] if a["name"] is not None else "(unnamed)"
+            print(
+                f"  animation {a['index']:<5d} {name}: {a['channels']} channels, "
+                f"{a['start']:.6g}–{a['end']:.6g} s"
+            )
         return 0
     if args.motion_command == "convert":
-        m = load_motion(args.clip, scale=resolve_scale(args.scale))
+        m = load_motion(args.clip, scale=resolve_scale(args.scale), animation=args.animation)
         if args.fps:
             m = m.resample(args.fps)
         save_motion(m, args.out)

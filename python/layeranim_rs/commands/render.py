@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from layeranim_rs.io import mesh_formats
+from layeranim_rs.io.registry import suffixes
 from layeranim_rs.render import (
     BACKGROUND,
     component_colors,
@@ -35,7 +35,7 @@ def register(sub: Any) -> None:
             "degrees; several comma-separated names (e.g. front,side,top) make a contact "
             "sheet. The mesh's own texture is used when it has UVs and the image exists. "
             "A bundle (.lam) shows its high-res mesh, texture and skeleton. "
-            f"Mesh formats: {', '.join(mesh_formats())}."
+            f"Mesh formats: {', '.join(suffixes('mesh', 'load'))}."
         ),
     )
     p.add_argument("mesh", metavar="MESH|BUNDLE", help="mesh file or layered model (.lam)")
@@ -63,9 +63,16 @@ def register(sub: Any) -> None:
         help="hide the skeleton where the surface is in front (default: always on top)",
     )
     p.add_argument(
-        "--motion", metavar="M", help="motion (BVH, key-frame JSON, joint positions JSON)"
+        "--motion",
+        metavar="M",
+        help="motion (BVH, key-frame JSON, glTF animation, joint positions JSON)",
     )
     p.add_argument("--scale", default="1", help="length scale or unit of the motion (m, cm…)")
+    p.add_argument(
+        "--animation",
+        metavar="NAME|INDEX",
+        help="which animation of a glTF motion file (default the first; see 'motion info')",
+    )
     p.add_argument("--frames", metavar="A:B:STEP", help="frames of the motion to show")
     p.add_argument("--perspective", action="store_true", help="perspective instead of orthographic")
     p.add_argument(
@@ -184,7 +191,8 @@ def run(args: argparse.Namespace) -> int:
         from layeranim_rs.pipeline.layered import from_bundle
 
         model = from_bundle(load_bundle(args.mesh), args.mesh)
-        clip = model.prepare_motion(load_motion(args.motion, scale=resolve_scale(args.scale)))
+        clip = load_motion(args.motion, scale=resolve_scale(args.scale), animation=args.animation)
+        clip = model.prepare_motion(clip)
         frames = parse_frames(args.frames or "::1", clip.frames)
         if len(frames) > 400:
             raise ValueError(f"{len(frames)} frames is too many for one sheet; use a STEP")
@@ -202,7 +210,7 @@ def run(args: argparse.Namespace) -> int:
         )
         print(f"{args.output}: {len(frames)} frames of {args.motion}")
     elif args.motion:
-        motion = read_motion(args.motion, scale=resolve_scale(args.scale))
+        motion = read_motion(args.motion, scale=resolve_scale(args.scale), animation=args.animation)
         frames = parse_frames(args.frames or "::1", len(motion["frames"]))
         if len(frames) > 400:
             raise ValueError(f"{len(frames)} frames is too many for one sheet; use a STEP")

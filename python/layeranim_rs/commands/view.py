@@ -28,10 +28,15 @@ def register(sub: Any) -> None:
         "--motion",
         required=True,
         metavar="M",
-        help="motion: BVH, key-frame JSON, or joint world positions per frame "
+        help="motion: BVH, key-frame JSON, a glTF animation, or joint world positions per frame "
         '({"fps", "names", "parents", "frames"})',
     )
     p.add_argument("--scale", default="1", help="length scale or unit of the motion (m, cm…)")
+    p.add_argument(
+        "--animation",
+        metavar="NAME|INDEX",
+        help="which animation of a glTF motion file (default the first; see 'motion info')",
+    )
     p.add_argument("--control", metavar="C", help="control model mesh file")
     p.add_argument("--port", type=int, default=0, help="port (default: a free one)")
     p.add_argument("--size", default="640x480", help="WIDTHxHEIGHT of the view")
@@ -57,7 +62,9 @@ def run(args: argparse.Namespace) -> int:
         session = Session(
             mode="view",
             layers=layers,
-            motion=read_motion(args.motion, scale=resolve_scale(args.scale)),
+            motion=read_motion(
+                args.motion, scale=resolve_scale(args.scale), animation=args.animation
+            ),
             size=parse_size(args.size),
         )
     return serve(session, port=args.port, open_browser=not args.no_browser)
@@ -76,7 +83,9 @@ def _bundle_session(args: argparse.Namespace) -> Any:
     from layeranim_rs.web.server import Session
 
     model = from_bundle(load_bundle(args.mesh), args.mesh)
-    motion = model.prepare_motion(load_motion(args.motion, scale=resolve_scale(args.scale)))
+    animation = getattr(args, "animation", None)  # callers may build args without it
+    clip = load_motion(args.motion, scale=resolve_scale(args.scale), animation=animation)
+    motion = model.prepare_motion(clip)
     deformer = model.control_deformer()
 
     def control(f: int) -> np.ndarray:

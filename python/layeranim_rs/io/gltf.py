@@ -8,6 +8,17 @@ ancestors are baked into the root, so rest joint positions are world positions. 
 is not part of a skeleton: it is removed (rotations are taken from the normalised
 matrix columns). Unnamed joint nodes are called ``node<index>``. A skin with several
 root joints gets a common root ``<skin>_root`` at the origin.
+
+A character's mesh (:func:`load_skinned_mesh`, :func:`load_mesh`) is every primitive
+skinned by the skin plus every *rigid* mesh: a mesh node without a skin that is a joint
+or hangs below one moves with that joint (weight 1), the usual way to model robots and
+props. Node transforms, scales included, place every part at rest.
+
+Animations (:func:`load_motion`, :func:`animations`) become motion arrays on the skin's
+skeleton: every node's rotation, translation and scale channels are evaluated (LINEAR,
+STEP, CUBICSPLINE, as the glTF 2.0 spec defines them) at a frame rate, the node tree is
+composed, and each joint's local rotation and offset are taken from the world matrices
+exactly as the rest skeleton is (so a frame at the rest pose gives the rest skeleton).
 """
 
 from __future__ import annotations
@@ -16,12 +27,20 @@ import base64
 import json
 import os
 import struct
+import warnings
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from layeranim_rs._core import FormatError, InvalidInputError, Skeleton
+from layeranim_rs._core import (
+    FormatError,
+    InvalidInputError,
+    Skeleton,
+    sample_rotation_track,
+    sample_vector_track,
+)
+from layeranim_rs.io.notes import FormatWarning
 
 _COMPONENT = {5120: "b", 5121: "B", 5122: "h", 5123: "H", 5125: "I", 5126: "f"}
 _WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
@@ -246,14 +265,45 @@ def inverse_bind_positions(
     return bind, nodes
 
 
+def _rigid_parts(g: GltfDocument, skin: int) -> list[tuple[int, int]]:
+    """(mesh node, skin joint index) of every mesh node without a skin that is a joint
+    of ``skin`` or a descendant of one (its nearest joint). Mesh nodes that hang below
+    no joint are left out, with a :class:`FormatWarning`."""
+    doc = g.doc
+    nodes = doc.get("nodes", [])
+    joints = doc["skins"][skin].get("joints", [])
+    jset = {n: i for i, n in enumerate(joints)}
+    _, parent = world_matrices(doc)
+    out, loose = [], []
+    for n, node in enumerate(nodes):
+        if "mesh" not in node or "skin" in node:
+            continue
+        a = n
+        while a >= 0 and a not in jset:
+            a = parent[a]
+        if a >= 0:
+            out.append((n, jset[a]))
+        else:
+            loose.append(node.get("name") or f"node{n}")
+    if loose:
+        warnings.warn(
+            f"{g.path}: mesh nodes neither skinned by skin {skin} nor below one of its "
+            f"joints were left out: {', '.join(loose)}",
+            FormatWarning,
+            stacklevel=3,
+        )
+    return out
+
+
 def load_skinned_mesh(
     path: str | os.PathLike[str], skin: int = 0, scale: float = 1.0
 ) -> tuple[Any, Skeleton, np.ndarray, np.ndarray]:
     """A rigged glTF/GLB character as a control model: ``(mesh, skeleton, joints,
     weights)``. The mesh is every primitive skinned by ``skin``, posed at the rest
     pose of the node tree (``Σ w_j · world_j · inverseBind_j · v``, so it lines up with
-    the skeleton), with its UVs; ``joints``/``weights`` are ``(n, 4)`` skin weights
-    (normalised) indexing the skeleton's joints, for LBS/DQS."""
+    the skeleton), then every rigid part below a joint (``world_node · v``, weight 1 on
+    that joint), with their UVs (when every part has them); ``joints``/``weights`` are
+    ``(n, 4)`` skin weights (normalised) indexing the skeleton's joints, for LBS/DQS."""
     from layeranim_rs._core import TriMesh
 
     p = Path(path)
@@ -306,8 +356,28 @@ def load_skinned_mesh(
             jidx.append(j + shift)
             wts.append(w)
             base += len(v)
+    for n, joint in _rigid_parts(g, skin):
+        for prim in doc["meshes"][doc["nodes"][n]["mesh"]].get("primitives", []):
+            att = prim.get("attributes", {})
+            if prim.get("mode", 4) != 4 or "POSITION" not in att:
+                continue
+            v = g.accessor(att["POSITION"])
+            posed = v @ world[n][:3, :3].T + world[n][:3, 3]
+            idx = (
+                g.accessor(prim["indices"]).astype(np.int64).reshape(-1, 3)
+                if "indices" in prim
+                else np.arange(len(v)).reshape(-1, 3)
+            )
+            verts.append(posed * scale)
+            faces.append(idx + base)
+            uvs.append(g.accessor(att["TEXCOORD_0"]) if "TEXCOORD_0" in att else None)
+            jidx.append(np.tile([joint + shift, 0, 0, 0], (len(v), 1)))
+            wts.append(np.tile([1.0, 0.0, 0.0, 0.0], (len(v), 1)))
+            base += len(v)
     if not verts:
-        raise g.error('"meshes"', f"no triangle mesh is skinned by skin {skin}")
+        raise g.error(
+            '"meshes"', f"no triangle mesh is skinned by skin {skin} or hangs below its joints"
+        )
     fa = np.concatenate(faces).astype(np.uint32)
     kw: dict[str, Any] = {}
     if all(u is not None for u in uvs):
@@ -316,3 +386,236 @@ def load_skinned_mesh(
         kw = {"uvs": uv, "uv_faces": fa}
     mesh = TriMesh(np.concatenate(verts).astype(np.float32), fa, **kw)
     return mesh, skeleton, np.concatenate(jidx).astype(np.uint32), np.concatenate(wts)
+
+
+def load_mesh(path: str | os.PathLike[str], skin: int = 0, scale: float = 1.0) -> Any:
+    """The character's mesh at rest (:func:`load_skinned_mesh` without the weights):
+    the registry's glTF mesh reader."""
+    return load_skinned_mesh(path, skin, scale)[0]
+
+
+# ------------------------------------------------------------------ animations
+
+_PATH_WIDTH = {"rotation": 4, "translation": 3, "scale": 3}
+
+
+def animations(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
+    """The animations of a glTF file: ``index``, ``name`` (None when unnamed),
+    ``channels``, ``start`` and ``end`` (seconds, from the sampler inputs)."""
+    g = GltfDocument(Path(path))
+    out = []
+    for i, a in enumerate(g.doc.get("animations", [])):
+        times = [g.accessor(s["input"]) for s in a.get("samplers", [])]
+        start = min((float(t.min()) for t in times if len(t)), default=0.0)
+        end = max((float(t.max()) for t in times if len(t)), default=0.0)
+        out.append(
+            {
+                "index": i,
+                "name": a.get("name"),
+                "channels": len(a.get("channels", [])),
+                "start": start,
+                "end": end,
+            }
+        )
+    return out
+
+
+def _pick_animation(g: GltfDocument, animation: int | str | None) -> int:
+    """The index of ``animation``: an index, a name, or an index given as text (as a
+    command line does) when no animation has that name. None: the first."""
+    anims = g.doc.get("animations", [])
+    if not anims:
+        raise g.error('"nodes"', "the file has no animation")
+    if animation is None:
+        return 0
+    names = [a.get("name") for a in anims]
+    if isinstance(animation, str) and animation in names:
+        return names.index(animation)
+    try:
+        i = int(animation)
+    except ValueError:
+        i = -1
+    if 0 <= i < len(anims) and not isinstance(animation, bool):
+        return i
+    listed = ", ".join(f"{k}: {n or '(unnamed)'}" for k, n in enumerate(names))
+    raise ValueError(f"{g.path}: no animation {animation!r}; the file has {listed}")
+
+
+def _sample(
+    g: GltfDocument, sampler: dict[str, Any], width: int, quat: bool, at: np.ndarray
+) -> np.ndarray:
+    """One sampler evaluated at the times ``at`` ``(F,)`` → ``(F, width)``; clamped to
+    the first / last key outside its times (glTF 2.0 §3.11)."""
+    t = g.accessor(sampler["input"])[:, 0]
+    v = g.accessor(sampler["output"])
+    interp = sampler.get("interpolation", "LINEAR")
+    if v.shape[1] != width:
+        raise g.error('"samplers"', f"a {width}-wide channel has {v.shape[1]}-wide keys")
+    if interp == "CUBICSPLINE":
+        if len(v) != 3 * len(t):
+            raise g.error('"CUBICSPLINE"', "a cubic spline needs 3 values per key")
+        v = v.reshape(len(t), 3, width)  # in-tangent, value, out-tangent
+    elif len(v) != len(t):
+        raise g.error('"samplers"', f"{len(t)} key times but {len(v)} values")
+    if len(t) == 0 or not np.isfinite(t).all() or (np.diff(t) <= 0).any():
+        raise g.error('"input"', "key times must be finite and increase strictly")
+    if not np.isfinite(v).all():
+        raise g.error('"output"', "a key value is not finite")
+    if interp == "LINEAR" or len(t) == 1:
+        keys = v[:, 1] if v.ndim == 3 else v
+        fn = sample_rotation_track if quat else sample_vector_track
+        try:
+            out: np.ndarray = fn(t.tolist(), np.ascontiguousarray(keys), at.tolist())
+        except InvalidInputError as e:
+            raise g.error('"samplers"', str(e)) from None
+        return out
+    k = np.clip(np.searchsorted(t, at, side="right") - 1, 0, len(t) - 1)
+    if interp == "STEP":
+        return v[k]
+    if interp != "CUBICSPLINE":
+        raise g.error(f'"{interp}"', f"unknown interpolation {interp!r}")
+    k = np.minimum(k, len(t) - 2)
+    dt = t[k + 1] - t[k]
+    s = np.clip((at - t[k]) / dt, 0.0, 1.0)[:, None]
+    s2, s3 = s * s, s * s * s
+    p = (
+        (2 * s3 - 3 * s2 + 1) * v[k, 1]
+        + dt[:, None] * (s3 - 2 * s2 + s) * v[k, 2]
+        + (-2 * s3 + 3 * s2) * v[k + 1, 1]
+        + dt[:, None] * (s3 - s2) * v[k + 1, 0]
+    )
+    if quat:
+        p /= np.linalg.norm(p, axis=1, keepdims=True)
+    return p
+
+
+def _trs_matrices(r: np.ndarray, t: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """``(F, 4, 4)`` from rotations x, y, z, w ``(F, 4)``, translations and scales."""
+    r = r / np.linalg.norm(r, axis=1, keepdims=True)
+    x, y, z, w = r.T
+    m = np.zeros((len(r), 4, 4))
+    m[:, 0, 0] = 1 - 2 * (y * y + z * z)
+    m[:, 0, 1] = 2 * (x * y - z * w)
+    m[:, 0, 2] = 2 * (x * z + y * w)
+    m[:, 1, 0] = 2 * (x * y + z * w)
+    m[:, 1, 1] = 1 - 2 * (x * x + z * z)
+    m[:, 1, 2] = 2 * (y * z - x * w)
+    m[:, 2, 0] = 2 * (x * z - y * w)
+    m[:, 2, 1] = 2 * (y * z + x * w)
+    m[:, 2, 2] = 1 - 2 * (x * x + y * y)
+    m[:, :3, :3] *= s[:, None, :]
+    m[:, :3, 3] = t
+    m[:, 3, 3] = 1.0
+    return m
+
+
+def _quats(m: np.ndarray) -> np.ndarray:
+    """Rotations x, y, z, w of ``(F, 3, 3)`` matrices with scale removed (the nearest
+    rotation of the column-normalised matrix), as :func:`_quat` for one."""
+    return np.array([_quat(a) for a in m])
+
+
+def load_motion(
+    path: str | os.PathLike[str],
+    animation: int | str | None = None,
+    fps: float = 30.0,
+    skin: int = 0,
+    scale: float = 1.0,
+) -> dict[str, Any]:
+    """Animation ``animation`` (index or name; default the first) of a glTF file as
+    motion arrays on the skeleton of ``skin`` (:func:`skeleton_of`), sampled at ``fps``
+    from its first key time to its last. Scale channels change where children sit (the
+    offsets follow), not the skeleton; joints whose offsets move get
+    ``local_translations``."""
+    if not (np.isfinite(fps) and fps > 0):
+        raise ValueError(f"fps must be a positive number, got {fps!r}")
+    g = GltfDocument(Path(path))
+    doc = g.doc
+    index = _pick_animation(g, animation)
+    a = doc["animations"][index]
+    skeleton = skeleton_of(g, skin, scale)
+    nodes = doc.get("nodes", [])
+    samplers = a.get("samplers", [])
+    starts, ends = [], []
+    for sm in samplers:
+        t = g.accessor(sm["input"])[:, 0]
+        if len(t):
+            starts.append(float(t.min()))
+            ends.append(float(t.max()))
+    t0, t1 = (min(starts), max(ends)) if starts else (0.0, 0.0)
+    n = int(np.floor((t1 - t0) * fps + 1e-9)) + 1
+    at = t0 + np.arange(n) / fps
+    # every node's TRS at every frame: its rest values, overridden by its channels
+    trs: dict[int, dict[str, np.ndarray]] = {}
+    for ch in a.get("channels", []):
+        target = ch.get("target", {})
+        node, what = target.get("node"), target.get("path")
+        if what not in _PATH_WIDTH:
+            continue  # morph weights (and extensions) do not move the skeleton
+        if not isinstance(node, int) or not 0 <= node < len(nodes):
+            raise g.error('"target"', f"a channel targets node {node!r}, which does not exist")
+        if "matrix" in nodes[node]:
+            raise g.error('"matrix"', f"node {node} has a matrix and cannot be animated")
+        si = ch.get("sampler")
+        if not isinstance(si, int) or not 0 <= si < len(samplers):
+            raise g.error('"sampler"', f"a channel uses sampler {si!r}, which does not exist")
+        trs.setdefault(node, {})[what] = _sample(
+            g, samplers[si], _PATH_WIDTH[what], what == "rotation", at
+        )
+    try:
+        _, parent = world_matrices(doc)
+    except FormatError as e:
+        raise g.error('"children"', str(e)) from None
+    world: list[np.ndarray | None] = [None] * len(nodes)
+
+    def get(i: int) -> np.ndarray:
+        w = world[i]
+        if w is None:
+            nd = nodes[i]
+            ch = trs.get(i)
+            if ch is None:
+                local = np.broadcast_to(_node_matrix(nd), (n, 4, 4))
+            else:
+                rest = {
+                    "rotation": nd.get("rotation", [0, 0, 0, 1]),
+                    "translation": nd.get("translation", [0, 0, 0]),
+                    "scale": nd.get("scale", [1, 1, 1]),
+                }
+                r, t, s = (
+                    ch[k] if k in ch else np.tile(np.asarray(rest[k], float), (n, 1))
+                    for k in ("rotation", "translation", "scale")
+                )
+                local = _trs_matrices(r, t, s)
+            w = local if parent[i] < 0 else get(parent[i]) @ local
+            world[i] = w
+        return w
+
+    joints = doc["skins"][skin]["joints"]
+    shift = len(skeleton) - len(joints)
+    parents = skeleton.parents
+    jw = [get(j) for j in joints]
+    offsets = np.zeros((n, len(skeleton), 3))
+    rots = np.zeros((n, len(skeleton), 4))
+    rots[..., 3] = 1.0
+    for i, jn in enumerate(jw):
+        pi = parents[i + shift] - shift
+        pw = jw[pi] if pi >= 0 else np.broadcast_to(np.eye(4), (n, 4, 4))
+        pr = pw[:, :3, :3] / np.linalg.norm(pw[:, :3, :3], axis=1, keepdims=True)
+        prt = pr.transpose(0, 2, 1)
+        offsets[:, i + shift] = np.einsum("fab,fb->fa", prt, jn[:, :3, 3] - pw[:, :3, 3]) * scale
+        local_r = prt @ (jn[:, :3, :3] / np.linalg.norm(jn[:, :3, :3], axis=1, keepdims=True))
+        rots[:, i + shift] = _quats(local_r)
+    # one hemisphere from frame to frame, so resampling slerps the short way
+    flip = np.cumsum(np.sum(rots[1:] * rots[:-1], axis=2) < 0, axis=0) % 2 == 1
+    rots[1:][flip] *= -1
+    root = skeleton.root
+    rest = skeleton.rest_offsets
+    moved = np.abs(np.delete(offsets - rest[None], root, axis=1)).max(initial=0.0)
+    lt = offsets if moved > 1e-9 * max(skeleton.size(), 1e-12) else None
+    return {
+        "skeleton": skeleton,
+        "frame_time": 1.0 / fps,
+        "local_rotations": rots,
+        "root_translations": offsets[:, root].copy(),
+        "local_translations": lt,
+    }

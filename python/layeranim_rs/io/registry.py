@@ -54,12 +54,14 @@ FORMATS: tuple[Format, ...] = (
     Format("mesh", "ply", (".ply",), _IO + "ply", "load", "save"),
     Format("mesh", "obj", (".obj",), _IO + "obj", "load", "save"),
     Format("mesh", "stl", (".stl",), _IO + "stl", "load", "save"),
+    Format("mesh", "gltf", (".glb", ".gltf"), _IO + "gltf", "load_mesh"),
     Format("skeleton", "bvh", (".bvh",), _IO + "bvh", "load_skeleton", "save_skeleton"),
     Format("skeleton", "gltf", (".glb", ".gltf"), _IO + "gltf", "load_skeleton"),
     Format("skeleton", "json", (".json",), _IO + "skeleton_json", "load", "save"),
     Format("skeleton", "mhskel", (".mhskel",), _IO + "mhskel", "load"),
     Format("motion", "bvh", (".bvh",), _IO + "bvh", "load_motion", "save_motion"),
     Format("motion", "json", (".json",), _IO + "keyframes", "load", "save"),
+    Format("motion", "gltf", (".glb", ".gltf"), _IO + "gltf", "load_motion"),
     Format("animation", "glb", (".glb",), _IO + "gltf_export", save="save_animation"),
     Format("animation", "pc2", (".pc2",), _IO + "obj_sequence", save="save_pc2_animation"),
     Format(
@@ -109,7 +111,8 @@ def find(kind: str, path: str | os.PathLike[str], verb: str, name: str | None = 
     known = ", ".join(suffixes(kind, verb))
     others = {s for f in formats(kind) for s in f.suffixes} - set(suffixes(kind, verb))
     if suffix in others:
-        raise ValueError(f"{p}: {kind}s are {verb}d as {known}, not {suffix!r}")
+        plural = "meshes" if kind == "mesh" else kind + "s"
+        raise ValueError(f"{p}: {plural} are {verb}d as {known}, not {suffix!r}")
     extra = f", or a folder for an {folder.name.upper()} sequence" if folder is not None else ""
     raise ValueError(
         f"{p}: unknown {kind} format {suffix or '(no suffix)'!r}; known: {known}{extra}"
@@ -147,8 +150,10 @@ def save(
 
 
 def mesh_formats() -> list[str]:
-    """The mesh file suffixes that ``load_mesh`` and ``save_mesh`` understand."""
-    return suffixes("mesh")
+    """The mesh file suffixes that ``load_mesh`` reads and ``save_mesh`` writes (scan
+    patches, exports). Rigged glTF characters are read only:
+    ``suffixes("mesh", "load")`` lists every suffix ``load_mesh`` takes."""
+    return sorted(set(suffixes("mesh", "load")) & set(suffixes("mesh", "save")))
 
 
 def load_mesh(path: str | os.PathLike[str], **options: Any) -> TriMesh:

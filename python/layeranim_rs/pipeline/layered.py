@@ -189,10 +189,33 @@ def to_bundle(model: LayeredModel, metadata: dict[str, Any] | None = None) -> An
     )
 
 
+#: Relative tolerance of the stored skeleton binding against the one recomputed on
+#: loading. The skeleton goes through JSON text and the core renormalises its rest
+#: rotations on construction, which may move them by an ulp, so rebinding can differ by
+#: ~1e-14 of an array's magnitude; a tampered or mismatched part differs by far more.
+BINDING_RTOL = 1e-9
+
+
+def _same_binding(stored: np.ndarray, recomputed: np.ndarray) -> bool:
+    """Integer arrays equal; float arrays equal within :data:`BINDING_RTOL` of the
+    array's largest magnitude (NaN where and only where the recomputed one has it)."""
+    if stored.shape != recomputed.shape:
+        return False
+    if not (np.issubdtype(recomputed.dtype, np.floating) and stored.dtype.kind in "fiu"):
+        return bool(np.array_equal(stored, recomputed))
+    a, b = stored.astype(np.float64), recomputed.astype(np.float64)
+    if not np.array_equal(np.isnan(a), np.isnan(b)):
+        return False
+    ok = ~np.isnan(b)
+    mag = float(np.abs(b[ok]).max(initial=0.0))
+    return bool(np.all(np.abs(a[ok] - b[ok]) <= BINDING_RTOL * max(mag, 1e-300)))
+
+
 def from_bundle(bundle: Any, path: str = "<bundle>") -> LayeredModel:
     """Rebuild the model from a loaded bundle. The surface binding is restored from
     its arrays; the skeleton binding is recomputed (it is deterministic) and checked
-    against the stored parameters, so a bundle whose parts disagree is rejected."""
+    against the stored parameters (within :data:`BINDING_RTOL`), so a bundle whose parts
+    disagree is rejected but one is never refused because of its own round trip."""
     from pathlib import Path
 
     from layeranim_rs.io import skeleton_json
@@ -210,7 +233,7 @@ def from_bundle(bundle: Any, path: str = "<bundle>") -> LayeredModel:
     kb = la.SkeletonBinding.bind(bundle.control, skeleton)
     stored = bundle.skeleton_binding
     for k, v in kb.parameters().items():
-        if k not in stored or not np.array_equal(np.asarray(stored[k]), np.asarray(v)):
+        if k not in stored or not _same_binding(np.asarray(stored[k]), np.asarray(v)):
             raise la.FormatError(
                 f"{path}: the stored skeleton binding ({k}) does not match the control model "
                 "and skeleton in the bundle"

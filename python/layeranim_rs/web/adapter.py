@@ -237,9 +237,12 @@ def motion_to_simple(motion: Any) -> SimpleMotion:
     )
 
 
-def read_motion(path: str | os.PathLike[str], scale: float | str = 1.0) -> SimpleMotion:
-    """Any motion file → simple form: a simple-form ``.json``, else BVH or key-frame
-    JSON through ``layeranim_rs.motion.load_motion`` (``scale``: number or unit)."""
+def read_motion(
+    path: str | os.PathLike[str], scale: float | str = 1.0, animation: int | str | None = None
+) -> SimpleMotion:
+    """Any motion file → simple form: a simple-form ``.json``, else BVH, key-frame
+    JSON or a glTF animation (``animation``) through ``layeranim_rs.motion.load_motion``
+    (``scale``: number or unit)."""
     p = Path(path)
     if p.suffix.lower() == ".json":
         try:
@@ -247,7 +250,9 @@ def read_motion(path: str | os.PathLike[str], scale: float | str = 1.0) -> Simpl
         except json.JSONDecodeError as e:
             raise ValueError(f"{p}:{e.lineno}: not JSON ({e.msg})") from None
         if isinstance(d, dict) and isinstance(d.get("frames"), list) and "format" not in d:
+            if animation is not None:
+                raise ValueError(f"{p}: a joint-positions file holds one clip, no animations")
             return validate_motion(d, str(p))
     from layeranim_rs.motion import load_motion as load_project_motion
 
-    return motion_to_simple(load_project_motion(p, scale=scale))
+    return motion_to_simple(load_project_motion(p, scale=scale, animation=animation))
