@@ -201,7 +201,7 @@ class Writer:
         }
 
     def acc(self, a: Any, kind: str, comp: int = 5126) -> int:
-        arr = np.ascontiguousarray(a, {5126: "<f4", 5123: "<u2"}[comp])
+        arr = np.ascontiguousarray(a, {5126: "<f4", 5123: "<u2", 5122: "<i2"}[comp])
         while len(self.buf) % 4:
             self.buf.append(0)
         self.doc["bufferViews"].append(
@@ -237,6 +237,11 @@ class Writer:
         ind = self.acc(np.array(f).ravel(), "SCALAR", 5123)
         self.doc["meshes"].append({"primitives": [{"attributes": attrs, "indices": ind}]})
         return len(self.doc["meshes"]) - 1
+
+    def load(self, path: Path) -> None:
+        """Continue from a file this writer saved."""
+        self.doc = json.loads(path.read_text())
+        self.buf = bytearray(base64.b64decode(self.doc.pop("buffers")[0]["uri"].split(",")[1]))
 
     def save(self, path: Path) -> Path:
         uri = "data:application/octet-stream;base64," + base64.b64encode(self.buf).decode()
@@ -538,3 +543,23 @@ def test_glb_as_mesh_skeleton_and_motion_errors(
     still = w.save(tmp_path / "still.gltf")
     with pytest.raises(la.FormatError, match="no animation"):
         la.load_motion(still)
+
+
+def test_quantised_rotation_keys_are_normalised(tmp_path: Path) -> None:
+    """Rotation keys stored as normalised int16 (KHR_mesh_quantization, glTF 2.0 §3.11)
+    give the float clip to the keys' precision."""
+    path = rig(tmp_path / "rig.gltf", 1.0)
+    w = Writer()
+    w.load(path)
+    wave = w.doc["animations"][1]
+    o = Oracle(path)
+    keys = o.accessor(wave["samplers"][0]["output"])
+    q = w.acc(np.round(keys * 32767), "VEC4", 5122)
+    w.doc["accessors"][q]["normalized"] = True
+    wave["samplers"][0]["output"] = q
+    quantised = w.save(tmp_path / "quantised.gltf")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FormatWarning)
+        a = la.load_motion(path, animation="wave").joint_positions()
+        b = la.load_motion(quantised, animation="wave").joint_positions()
+    assert 0 < np.abs(a - b).max() < 1e-4

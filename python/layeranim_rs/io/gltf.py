@@ -43,6 +43,7 @@ from layeranim_rs._core import (
 from layeranim_rs.io.notes import FormatWarning
 
 _COMPONENT = {5120: "b", 5121: "B", 5122: "h", 5123: "H", 5125: "I", 5126: "f"}
+_NORMALISED = {"b": 127.0, "B": 255.0, "h": 32767.0, "H": 65535.0}
 _WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
 
 
@@ -130,7 +131,11 @@ class GltfDocument:
             arr = np.stack(
                 [np.frombuffer(data, dt, width, start + k * stride) for k in range(count)]
             )
-        return arr.reshape(count, width).astype(np.float64)
+        out = arr.reshape(count, width).astype(np.float64)
+        if a.get("normalized") and comp != "f":
+            # normalised integers (quantised weights, UVs, rotation keys): glTF 2.0 §3.11
+            out = np.maximum(out / _NORMALISED[comp], -1.0)
+        return out
 
 
 def _node_matrix(n: dict[str, Any]) -> np.ndarray:
@@ -461,6 +466,14 @@ def _sample(
         raise g.error('"input"', "key times must be finite and increase strictly")
     if not np.isfinite(v).all():
         raise g.error('"output"', "a key value is not finite")
+    if quat:
+        # exporters write float32 (or quantised) keys a little off unit length; glTF
+        # players normalise them, and so does this reader (a zero key has no rotation)
+        norm = np.linalg.norm(v, axis=-1, keepdims=True)
+        if v.ndim == 2 and (norm < 1e-6).any():
+            raise g.error('"output"', "a rotation key is zero")
+        if v.ndim == 2:
+            v = v / norm
     if interp == "LINEAR" or len(t) == 1:
         keys = v[:, 1] if v.ndim == 3 else v
         fn = sample_rotation_track if quat else sample_vector_track
