@@ -472,13 +472,18 @@ def test_cesiumman_build_animate_export_by_the_cli(
 
     doc = GLTF2().load(str(out_glb))
     assert len(doc.meshes[0].primitives[0].targets) == 61
+    # the character's own texture (in the GLB's binary chunk) travels to the export
+    assert len(doc.images) == 1 and doc.images[0].mimeType == "image/jpeg"
     # the bundle's skeleton follows the file's joints exactly, and the joint-plane
     # deformed mesh follows the file's own skinning (another deformer: within 2-3 cm
     # median, 10 cm at 95% on a 1.5 m figure; measured 0.7-2.1 cm and 4-8.5 cm)
     from layeranim_rs.io.bundle import load_bundle
     from layeranim_rs.pipeline.layered import from_bundle
 
-    model = from_bundle(load_bundle(lam), str(lam))
+    bundle = load_bundle(lam)
+    assert bundle.texture is not None and bundle.texture.data == gltf.texture(glb).data
+    assert bundle.texture.data[:3] == b"\xff\xd8\xff"
+    model = from_bundle(bundle, str(lam))
     motion = model.prepare_motion(la.load_motion(glb))
     o = Oracle(glb)
     frames = [0, 20, 40, 60]

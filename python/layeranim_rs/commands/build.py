@@ -99,7 +99,12 @@ def run(args: argparse.Namespace) -> int:
         control = highres
     if skeleton is None and control is not None and rigged:
         skeleton = load_skeleton(rigged[0])
-    texture = texture_of(highres, src if src.is_file() else None, args.texture)
+    if src.suffix.lower() in GLTF and src.is_file() and args.texture is None:
+        from layeranim_rs.io import gltf
+
+        texture = gltf.texture(src)
+    else:
+        texture = texture_of(highres, src if src.is_file() else None, args.texture)
     model, rep = build(
         highres,
         library=None if control is not None else args.library,

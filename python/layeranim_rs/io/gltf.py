@@ -632,3 +632,59 @@ def load_motion(
         "root_translations": offsets[:, root].copy(),
         "local_translations": lt,
     }
+
+
+def texture(path: str | os.PathLike[str], skin: int = 0) -> Any:
+    """The base-colour image of the character's first textured part, as a
+    :class:`~layeranim_rs.io.texture.Texture` (None when no part has one): from the GLB
+    binary chunk, a data URI or a file beside the glTF. A mesh carries one texture, so
+    when parts use different images the first is kept, with a :class:`FormatWarning`."""
+    from layeranim_rs.io.texture import Texture
+
+    p = Path(path)
+    g = GltfDocument(p)
+    doc = g.doc
+    nodes = doc.get("nodes", [])
+    parts = [n for n, nd in enumerate(nodes) if nd.get("skin") == skin and "mesh" in nd]
+    parts += [n for n, _ in _rigid_parts(g, skin)] if doc.get("skins") else []
+    images: list[int] = []
+    for n in parts:
+        for prim in doc["meshes"][nodes[n]["mesh"]].get("primitives", []):
+            mat = prim.get("material")
+            if not isinstance(mat, int) or not 0 <= mat < len(doc.get("materials", [])):
+                continue
+            ref = doc["materials"][mat].get("pbrMetallicRoughness", {}).get("baseColorTexture")
+            tex = ref.get("index") if isinstance(ref, dict) else None
+            if isinstance(tex, int) and 0 <= tex < len(doc.get("textures", [])):
+                src = doc["textures"][tex].get("source")
+                if isinstance(src, int) and src not in images:
+                    images.append(src)
+    if not images:
+        return None
+    if len(images) > 1:
+        warnings.warn(
+            f"{p}: the parts use {len(images)} base-colour images; the first is kept",
+            FormatWarning,
+            stacklevel=2,
+        )
+    imgs = doc.get("images", [])
+    if not 0 <= images[0] < len(imgs):
+        raise g.error('"images"', f"image {images[0]} does not exist")
+    im = imgs[images[0]]
+    ext = {"image/png": ".png", "image/jpeg": ".jpg"}.get(im.get("mimeType", ""), "")
+    if "bufferView" in im:
+        bv = doc["bufferViews"][im["bufferView"]]
+        start = bv.get("byteOffset", 0)
+        data = g.buffer(bv["buffer"])[start : start + bv["byteLength"]]
+        name = f"{p.stem}_texture{ext or '.png'}"
+    elif str(im.get("uri", "")).startswith("data:"):
+        data = base64.b64decode(im["uri"].split(",", 1)[1])
+        name = f"{p.stem}_texture{ext or '.png'}"
+    elif "uri" in im:
+        f = p.parent / im["uri"]
+        if not f.is_file():
+            raise FileNotFoundError(f"{p}: texture image {im['uri']!r} not found beside it")
+        data, name = f.read_bytes(), f.name
+    else:
+        raise g.error('"images"', f"image {images[0]} has neither a uri nor a bufferView")
+    return Texture(name=name, data=data)
