@@ -568,3 +568,30 @@ def test_quantised_rotation_keys_are_normalised(tmp_path: Path) -> None:
         a = la.load_motion(path, animation="wave").joint_positions()
         b = la.load_motion(quantised, animation="wave").joint_positions()
     assert 0 < np.abs(a - b).max() < 1e-4
+
+
+def test_a_skin_with_several_root_joints_animates_under_its_synthetic_root(
+    tmp_path: Path,
+) -> None:
+    """Without the hips in the skin, spine and leg are both roots: the skeleton gets a
+    common root and the clip moves both through it (their offsets from it animate)."""
+    path = rig(tmp_path / "rig.gltf", 100.0)
+    w = Writer()
+    w.load(path)
+    o = Oracle(path)
+    sk = w.doc["skins"][0]
+    ibm = o.accessor(sk["inverseBindMatrices"])
+    sk["joints"] = sk["joints"][1:]
+    sk["inverseBindMatrices"] = w.acc(ibm[1:], "MAT4")
+    two = w.save(tmp_path / "two_roots.gltf")
+    o2 = Oracle(two)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FormatWarning)
+        m = la.load_motion(two, animation="stride", fps=20)
+    assert m.skeleton.names[0] == "skin0_root" and len(m.skeleton) == 5
+    assert m.local_translations is not None
+    pos = m.joint_positions()
+    start = gltf.animations(two)[0]["start"]
+    for k in range(m.frames):
+        want = joint_world(o2, start + k / 20)
+        assert np.abs(pos[k, 1:] - want).max() < 1e-8 * m.skeleton.size(), k
