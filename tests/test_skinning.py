@@ -177,7 +177,13 @@ def test_glb_plays_what_the_fit_computes(fitted, biped, walk, tmp_path):
 
     out = tmp_path / "skin.glb"
     size = export_skinned_glb(
-        out, biped.highres, biped.skeleton, fitted.joints, fitted.weights, [("walk", walk)]
+        out,
+        biped.highres,
+        biped.skeleton,
+        fitted.joints,
+        fitted.weights,
+        fitted.inverse_bind,
+        [("walk", walk)],
     )
     doc, binary = _read_glb(out)
     assert size == out.stat().st_size
@@ -204,7 +210,13 @@ def test_glb_opens_in_pygltflib_and_trimesh(fitted, biped, walk, tmp_path):
     pygltflib = pytest.importorskip("pygltflib")
     out = tmp_path / "skin.glb"
     export_skinned_glb(
-        out, biped.highres, biped.skeleton, fitted.joints, fitted.weights, [("walk", walk)]
+        out,
+        biped.highres,
+        biped.skeleton,
+        fitted.joints,
+        fitted.weights,
+        fitted.inverse_bind,
+        [("walk", walk)],
     )
     g = pygltflib.GLTF2().load(str(out))
     assert len(g.skins) == 1 and len(g.skins[0].joints) == biped.skeleton.n_joints
@@ -233,7 +245,9 @@ def test_textured_spot_keeps_uvs_and_image(shared_data, tmp_path):
     model, _ = build(high, control=control, skeleton=sk, texture=tex)
     fit = skinning.fit_skinning(model, skinning.range_of_motion(sk, count=16))
     out = tmp_path / "spot.glb"
-    export_skinned_glb(out, model.highres, sk, fit.joints, fit.weights, texture=tex)
+    export_skinned_glb(
+        out, model.highres, sk, fit.joints, fit.weights, fit.inverse_bind, texture=tex
+    )
     doc, _ = _read_glb(out)
     assert doc["images"][0]["mimeType"] == "image/png"
     assert "TEXCOORD_0" in doc["meshes"][0]["primitives"][0]["attributes"]
@@ -242,14 +256,15 @@ def test_textured_spot_keeps_uvs_and_image(shared_data, tmp_path):
 
 def test_glb_refuses_bad_weights(biped, tmp_path):
     n = biped.highres.n_vertices
+    ibm = np.broadcast_to(np.eye(4), (biped.skeleton.n_joints, 4, 4))
     j = np.zeros((n, 4), np.uint16)
     w = np.zeros((n, 4), np.float32)
     with pytest.raises(ValueError, match="sum to 1"):
-        export_skinned_glb(tmp_path / "a.glb", biped.highres, biped.skeleton, j, w)
+        export_skinned_glb(tmp_path / "a.glb", biped.highres, biped.skeleton, j, w, ibm)
     w[:, 0] = 1
     j[0, 0] = biped.skeleton.n_joints
     with pytest.raises(ValueError, match="joint indices"):
-        export_skinned_glb(tmp_path / "a.glb", biped.highres, biped.skeleton, j, w)
+        export_skinned_glb(tmp_path / "a.glb", biped.highres, biped.skeleton, j, w, ibm)
     assert list(tmp_path.iterdir()) == []
 
 

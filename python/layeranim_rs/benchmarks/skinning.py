@@ -148,6 +148,7 @@ def main(argv: list[str] | None = None) -> None:
             model.skeleton,
             fit.joints,
             fit.weights,
+            fit.inverse_bind,
             [("walk", walk)],
         )
         t0 = time.perf_counter()

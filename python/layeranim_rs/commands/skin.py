@@ -72,14 +72,13 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from layeranim_rs import skinning
-    from layeranim_rs.io.gltf_skin import export_skinned_glb
+    from layeranim_rs.io import registry
     from layeranim_rs.motion import load_motion, resolve_scale
     from layeranim_rs.pipeline.bundle import load_bundle
     from layeranim_rs.pipeline.layered import from_bundle
 
     out = Path(args.output)
-    if out.suffix.lower() != ".glb":
-        raise ValueError(f"{out}: the skinned export is a .glb")
+    registry.find("skin", out, "save")  # an unknown suffix is refused before any work
     if not 1 <= args.influences <= 4:
         raise ValueError(
             f"--influences must be 1..4 (what glTF's JOINTS_0 holds), got {args.influences}"
@@ -112,16 +111,19 @@ def run(args: argparse.Namespace) -> int:
     if show:
         print(file=sys.stderr)
     out.parent.mkdir(parents=True, exist_ok=True)
-    size = export_skinned_glb(
+    registry.save(
+        "skin",
         out,
         model.highres,
         model.skeleton,
         fit.joints,
         fit.weights,
+        fit.inverse_bind,
         motions,
         texture=model.texture,
         name=Path(args.bundle).stem,
     )
+    size = out.stat().st_size
     r = fit.report
     print(
         f"fitted {r['vertices']} vertices × {r['influences']} influences on "

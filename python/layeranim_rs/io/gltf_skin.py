@@ -40,7 +40,7 @@ from layeranim_rs.io.atomic import atomic_open
 from layeranim_rs.io.gltf_export import GLB_LIMIT, split_seams
 from layeranim_rs.io.texture import Texture, texture_of
 
-__all__ = ["export_skinned_glb"]
+__all__ = ["export_skinned_glb", "save_skin"]
 
 _FLOAT, _USHORT, _UINT = 5126, 5123, 5125
 _ARRAY_BUFFER, _ELEMENT_ARRAY_BUFFER = 34962, 34963
@@ -100,6 +100,7 @@ def export_skinned_glb(
     skeleton: Any,
     joints: npt.NDArray[Any],
     weights: npt.NDArray[Any],
+    inverse_bind: npt.NDArray[Any],
     motions: list[tuple[str, Any]] = (),  # type: ignore[assignment]
     *,
     texture: Texture | str | os.PathLike[str] | None = None,
@@ -107,8 +108,10 @@ def export_skinned_glb(
     name: str = "layeranim",
 ) -> int:
     """Write ``mesh`` skinned to ``skeleton`` by ``joints``/``weights`` (``(V, K)``,
-    K ≤ 4, rows summing to 1) with ``motions`` (``(name, Motion)`` pairs, each on
-    ``skeleton``) as glTF joint animations. Returns the file size in bytes."""
+    K ≤ 4, rows summing to 1) and ``inverse_bind`` (``(J, 4, 4)``, the inverse rest
+    world transforms, e.g. :attr:`~layeranim_rs.skinning.SkinFit.inverse_bind`) with
+    ``motions`` (``(name, Motion)`` pairs, each on ``skeleton``) as glTF joint
+    animations. Returns the file size in bytes."""
     n_joints = skeleton.n_joints
     j = np.asarray(joints)
     w = np.asarray(weights, np.float32)
@@ -194,9 +197,9 @@ def export_skinned_glb(
     doc["nodes"] = nodes
     doc["scenes"] = [{"name": name, "nodes": [int(root), mesh_node]}]
 
-    from layeranim_rs.skinning import world_matrices
-
-    inv = np.linalg.inv(world_matrices(skeleton, rest))
+    inv = np.asarray(inverse_bind, np.float64)
+    if inv.shape != (n_joints, 4, 4) or not np.isfinite(inv).all():
+        raise ValueError(f"inverse_bind must be finite ({n_joints}, 4, 4); got {inv.shape}")
     # glTF matrices are column-major
     ibm = np.ascontiguousarray(inv.transpose(0, 2, 1)).reshape(n_joints, 16)
     doc["skins"] = [
@@ -266,3 +269,18 @@ def _animation(buf: _Bin, label: str, motion: Any, root: int) -> dict[str, Any]:
             if j != root and (lt[:, j] != offsets[j]).any():
                 channel(j, "translation", lt[:, j], "VEC3")
     return {"name": label, "samplers": samplers, "channels": channels}
+
+
+def save_skin(
+    mesh: TriMesh,
+    skeleton: Any,
+    joints: npt.NDArray[Any],
+    weights: npt.NDArray[Any],
+    inverse_bind: npt.NDArray[Any],
+    motions: list[tuple[str, Any]],
+    path: str | os.PathLike[str],
+    **options: Any,
+) -> list[Path]:
+    """The registry's writer (io/registry.py): :func:`export_skinned_glb`, ``[path]``."""
+    export_skinned_glb(path, mesh, skeleton, joints, weights, inverse_bind, motions, **options)
+    return [Path(path)]

@@ -2,8 +2,9 @@
 
 Kinds: ``mesh`` (:class:`~layeranim_rs.TriMesh`), ``skeleton``
 (:class:`~layeranim_rs.Skeleton`), ``motion`` (plain motion arrays, see below),
-``animation`` (a mesh and its frames, written only) and ``bundle`` (a ``.lam`` layered
-model). Every public reader and writer (``load_mesh``, ``load_skeleton``,
+``animation`` (a mesh and its frames, written only), ``skin`` (a mesh skinned to a
+skeleton with joint animations, written only) and ``bundle`` (a ``.lam`` layered model).
+Every public reader and writer (``load_mesh``, ``load_skeleton``,
 ``load_motion``, ``save_animation`` …) asks this table, so an unknown suffix is reported
 in one place, listing the suffixes that kind supports for that verb.
 
@@ -30,7 +31,7 @@ from typing import Any
 
 from layeranim_rs._core import Skeleton, TriMesh
 
-KINDS = ("mesh", "skeleton", "motion", "animation", "bundle")
+KINDS = ("mesh", "skeleton", "motion", "animation", "skin", "bundle")
 
 
 @dataclass(frozen=True)
@@ -68,6 +69,7 @@ FORMATS: tuple[Format, ...] = (
         "animation", "usd", (".usd", ".usda", ".usdc"), _IO + "usd_export", save="save_animation"
     ),
     Format("animation", "obj", (), _IO + "obj_sequence", save="save_obj_animation", folder=True),
+    Format("skin", "glb", (".glb",), _IO + "gltf_skin", save="save_skin"),
     Format("bundle", "lam", (".lam",), _IO + "bundle", "load_bundle", "save_bundle"),
 )
 
