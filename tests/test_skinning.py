@@ -290,3 +290,27 @@ def test_cli_skin_writes_a_skinned_glb(biped, tmp_path):
         capture_output=True, text=True, check=False,
     )  # fmt: skip
     assert r.returncode != 0 and "influences" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_baked_glb_too_large_is_refused_before_any_frame(biped, walk, tmp_path, monkeypatch):
+    """A clip whose baked glb cannot fit is refused up front, naming what would work,
+    before a single frame is deformed (it used to run for minutes first)."""
+    from layeranim_rs.pipeline.animate import export_animation
+
+    long = la.Motion(
+        walk.skeleton,
+        np.repeat(walk.local_rotations, 40, axis=0),
+        np.repeat(walk.root_translations, 40, axis=0),
+        walk.frame_time,
+    )
+    calls = []
+    real = type(biped).animate
+
+    def counting(self, *a, **k):
+        calls.append(1)
+        return real(self, *a, **k)
+
+    monkeypatch.setattr(type(biped), "animate", counting)
+    with pytest.raises(ValueError, match=r"--frames A:B:STEP.*-o OUT\.pc2.*layeranim skin"):
+        export_animation(biped, long, tmp_path / "long.glb", "glb", progress=False)
+    assert calls == [] and list(tmp_path.iterdir()) == []

@@ -57,6 +57,11 @@ _FLOAT, _UINT = 5126, 5125
 _ARRAY_BUFFER, _ELEMENT_ARRAY_BUFFER = 34962, 34963
 #: the GLB length field is a uint32
 GLB_LIMIT = 2**32 - 1
+#: what to do instead when a baked glb would be too large (said in every refusal)
+_ALTERNATIVES = (
+    "export fewer frames (--frames A:B:STEP, --fps F), a PC2 cache (-o OUT.pc2) or USD "
+    "(-o OUT.usdc), or a skinned glb ('layeranim skin', kilobytes per clip)"
+)
 #: above this many frames the morph weights are written as a sparse accessor
 SPARSE_WEIGHTS_FROM = 512
 
@@ -107,10 +112,7 @@ class _Buffer:
     def view(self, data: bytes, target: int | None = None, stride: int | None = None) -> int:
         pad = (-self.size) % 4
         if self.size + pad + len(data) > self.limit:
-            raise ValueError(
-                f"the .glb would exceed {self.limit} bytes; export fewer frames, use "
-                "PC2 (export_pc2_with_obj) or USD for long animations"
-            )
+            raise ValueError(f"the .glb would exceed {self.limit / 1e6:,.0f} MB; {_ALTERNATIVES}")
         self.f.write(b"\0" * pad)
         self.size += pad
         v: dict[str, Any] = {"buffer": 0, "byteOffset": self.size, "byteLength": len(data)}
@@ -229,8 +231,7 @@ def export_glb(
     it, n_frames = _frames_iter(frames, n)
     if n_frames is not None and n_frames > max_frames:
         raise ValueError(
-            f"{n_frames} frames exceed max_frames={max_frames} for a .glb; raise the limit "
-            "or export PC2/USD"
+            f"{n_frames} frames exceed max_frames={max_frames} for a .glb; {_ALTERNATIVES}"
         )
     if n_frames is not None and mode == "morph":
         k = len(vmap)
@@ -239,8 +240,8 @@ def export_glb(
         need = n_frames * k * 12 * (2 if normals else 1) + weights
         if need > limit:
             raise ValueError(
-                f"{n_frames} frames × {k} vertices need ~{need} bytes, over the limit of "
-                f"{limit}; export fewer frames, or PC2/USD for long animations"
+                f"{n_frames} frames × {k} vertices need ~{need / 1e6:,.0f} MB, over the "
+                f"limit of {limit / 1e6:,.0f} MB for a .glb; {_ALTERNATIVES}"
             )
     show = sys.stderr.isatty() if progress is None else progress
     folder = out.parent if str(out.parent) else Path(".")

@@ -57,9 +57,19 @@ def export_animation(
     step = frames.step if len(frames) > 1 else 1
     fps = motion.fps / step
 
+    class _Frames:
+        """The deformed frames, computed as the writer asks for them; its length lets
+        every writer size the output (and refuse an impossible one) before any work."""
+
+        def __len__(self) -> int:
+            return len(frames)
+
+        def __iter__(self) -> Any:
+            for _f, c, h in model.animate(motion, frames, control_only=control_only):
+                yield (c if control_only else h).copy()
+
     def gen() -> Any:
-        for _f, c, h in model.animate(motion, frames, control_only=control_only):
-            yield (c if control_only else h).copy()
+        return _Frames()
 
     out = Path(out)
     options: dict[str, Any] = {"fps": fps, "texture": texture, "progress": progress}
