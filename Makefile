@@ -22,7 +22,7 @@ $(VENV)/.installed: pyproject.toml
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q "maturin>=1.8,<2" "numpy>=1.24" "pyserial>=3.5" "tqdm>=4.60" "pillow>=10" \
 		"pytest>=8" "hypothesis>=6.100" "ruff>=0.6" "mypy>=1.11" "pygltflib>=1.16" \
-		"usd-core>=24.8"
+		"usd-core>=24.8" "dask[distributed]>=2024.1"
 	touch $@
 
 venv: $(VENV)/.installed  ## create .venv with the build and test tools

@@ -32,6 +32,7 @@ _COMMANDS = [
     "fuse",
     "decimate",
     "map",
+    "batch",
 ]
 
 

@@ -25,7 +25,8 @@ def register(sub: Any) -> None:
     p.add_argument(
         "input",
         metavar="SCAN",
-        help="mesh file (a rigged .glb/.gltf too), recording folder or patch folder",
+        help="mesh file (a rigged .glb/.gltf too), Stanford .conf scan set, recording folder or "
+        "patch folder",
     )
     p.add_argument("-o", "--output", required=True, metavar="BUNDLE", help="output .lam file")
     p.add_argument(
@@ -64,6 +65,13 @@ def register(sub: Any) -> None:
 def load_highres(path: Path, voxel_size: float | None) -> Any:
     import layeranim_rs as la
 
+    if path.is_file() and path.suffix.lower() == ".conf":
+        # a Stanford scan set: its range scans are fused first
+        if voxel_size is None:
+            raise ValueError(f"{path} is a scan set: give --voxel-size to fuse it first")
+        from layeranim_rs.fusion import fuse
+
+        return fuse(path, voxel_size)
     if path.is_file():
         return la.load_mesh(path)
     if not path.is_dir():

@@ -211,6 +211,20 @@ def _write_mesh(w: _Writer, prefix: str, mesh: TriMesh, texture: Texture | None)
     w.json(f"{prefix}/mesh.json", doc)
 
 
+def _created() -> str:
+    """The manifest's creation time: now, or ``SOURCE_DATE_EPOCH`` when set (the
+    reproducible-builds convention), so the same inputs can give the same bytes."""
+    epoch = os.environ.get("SOURCE_DATE_EPOCH")
+    if epoch is not None:
+        try:
+            when = _dt.datetime.fromtimestamp(int(epoch), _dt.UTC)
+        except (ValueError, OverflowError, OSError):
+            raise ValueError(f"SOURCE_DATE_EPOCH must be whole seconds, got {epoch!r}") from None
+    else:
+        when = _dt.datetime.now(_dt.UTC)
+    return when.isoformat(timespec="seconds")
+
+
 def save_bundle(bundle: Bundle, path: str | os.PathLike[str]) -> None:
     """Write ``bundle`` to ``path`` (``.lam``) atomically."""
     b = bundle
@@ -253,7 +267,7 @@ def save_bundle(bundle: Bundle, path: str | os.PathLike[str]) -> None:
             "format_version": FORMAT_VERSION,
             "layeranim_version": __version__,
             "numpy_version": np.__version__,
-            "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+            "created": _created(),
             "units": b.units,
             "deformer": b.deformer,
             "provenance": b.provenance,
