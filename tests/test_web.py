@@ -132,6 +132,15 @@ def test_requests_without_the_token_are_refused(fit_server, path):
         "api/image/high-res/../../x.png",
         "api/image/high-res/top.png",
         "api/image/nope/front.png",
+        "api/layer/high-res/../../x",
+        "api/layer/nope/faces.bin",
+        "api/layer/high-res/faces.bin/..",
+        "api/layer/high-res/colors/../../../etc/passwd",
+        "api/layer/high-res/colors/fig9.bin",
+        "api/layer/..%2f..%2fserver.py/faces.bin",
+        "api/texture.png",
+        "api/frames",
+        "api/frames/../scene",
         "view.html",
         "etc/passwd",
         "//etc/passwd",
@@ -146,6 +155,123 @@ def test_requests_outside_the_served_data_are_refused(fit_server, rest):
 def test_other_host_names_are_refused(fit_server):
     status, _ = raw(fit_server, f"/t/{fit_server.token}/api/scene", host="evil.example:80")
     assert status == 403
+
+
+def send(r: Any, head: str, headers: list[tuple[str, str]], body: bytes = b"") -> tuple[int, bytes]:
+    """A request written byte for byte (repeated and malformed headers as given)."""
+    import socket
+
+    with socket.create_connection(("127.0.0.1", r.port), timeout=10) as c:
+        lines = [head, *(f"{k}: {v}" for k, v in headers)]
+        c.sendall(("\r\n".join(lines) + "\r\n\r\n").encode() + body)
+        c.shutdown(socket.SHUT_WR)
+        data = b""
+        while chunk := c.recv(65536):
+            data += chunk
+    assert data, "the connection was dropped without a response"
+    status = int(data.split(b" ", 2)[1])
+    return status, data.split(b"\r\n\r\n", 1)[1]
+
+
+def host(r: Any) -> tuple[str, str]:
+    return ("Host", f"127.0.0.1:{r.port}")
+
+
+def test_two_host_headers_or_another_port_are_refused(fit_server):
+    r, path = fit_server, f"GET /t/{fit_server.token}/api/scene HTTP/1.1"
+    assert send(r, path, [host(r), ("Connection", "close")])[0] == 200
+    assert send(r, path, [host(r), ("Host", "evil.example")])[0] == 400
+    assert send(r, path, [("Host", "evil.example"), host(r)])[0] == 400
+    assert send(r, path, [("Connection", "close")])[0] == 400  # none
+    assert send(r, path, [("Host", "localhost:1")])[0] == 403  # another port
+    assert send(r, path, [("Host", "localhost"), ("Connection", "close")])[0] == 200
+
+
+def test_other_sites_cannot_read_or_write(fit_server):
+    r, t = fit_server, fit_server.token
+    get = f"GET /t/{t}/api/skeleton HTTP/1.1"
+    for site in ("cross-site", "same-site"):
+        assert send(r, get, [host(r), ("Sec-Fetch-Site", site)])[0] == 403
+    assert send(r, get, [host(r), ("Sec-Fetch-Site", "same-origin")])[0] == 200
+    # the page itself may be opened from anywhere (the token guards it)
+    page = f"GET /t/{t}/fit.html HTTP/1.1"
+    assert send(r, page, [host(r), ("Sec-Fetch-Site", "cross-site")])[0] == 200
+    body = json.dumps(SKELETON).encode()
+    post = f"POST /t/{t}/api/skeleton HTTP/1.1"
+    length = ("Content-Length", str(len(body)))
+    out = fit_server.session.save_to
+    for extra in (
+        [("Origin", "http://evil.example")],
+        [("Origin", "null")],
+        [("Origin", f"http://127.0.0.1:{r.port + 1}")],
+        [("Origin", f"http://127.0.0.1:{r.port}"), ("Origin", "http://evil.example")],
+        [("Sec-Fetch-Site", "cross-site")],
+        [("Sec-Fetch-Site", "none")],
+        [("Origin", f"http://127.0.0.1:{r.port}"), ("Sec-Fetch-Site", "same-site")],
+    ):
+        assert send(r, post, [host(r), length, *extra], body)[0] == 403, extra
+        assert not out.exists()
+    ok = [("Origin", f"http://localhost:{r.port}"), ("Sec-Fetch-Site", "same-origin")]
+    assert send(r, post, [host(r), length, *ok], body)[0] == 200
+    assert out.exists()
+
+
+@pytest.mark.parametrize(
+    "headers, body, code",
+    [
+        ([("Content-Length", "abc")], b"{}", 400),
+        ([("Content-Length", "-5")], b"{}", 400),
+        ([("Content-Length", "2"), ("Content-Length", "2")], b"{}", 400),
+        ([("Content-Length", "1e3")], b"{}", 400),
+        ([("Content-Length", "9" * 30)], b"{}", 400),
+        ([], b"", 400),
+        ([("Content-Length", "0")], b"", 400),
+        ([("Content-Length", str(64 << 20))], b"{}", 413),
+        ([("Transfer-Encoding", "chunked")], b"2\r\n{}\r\n0\r\n\r\n", 411),
+        ([("Content-Length", "100")], b"{}", 400),  # the body ends early
+        ([("Content-Length", "100001")], b"[" * 100_000 + b"1", 400),  # nested too deeply
+        ([("Content-Length", "4")], b"\xff\xfe{}", 400),  # not UTF-8
+        ([("Content-Length", "5000")], b"9" * 5000, 400),  # an over-long integer
+    ],
+)
+def test_malformed_bodies_are_answered_400(fit_server, headers, body, code, capfd):
+    r = fit_server
+    status, msg = send(r, f"POST /t/{r.token}/api/skeleton HTTP/1.1", [host(r), *headers], body)
+    assert status == code, msg
+    assert not r.session.save_to.exists()
+    err = capfd.readouterr().err
+    assert "Traceback" not in err and err == "", err
+
+
+def test_closed_connections_are_silent_and_faults_one_line(capfd):
+    import socket
+
+    s = view_session(40)
+    with start(s) as r:
+        for _ in range(5):  # ask for frames, then hang up before reading them
+            c = socket.create_connection(("127.0.0.1", r.port))
+            c.sendall(
+                f"GET /t/{r.token}/api/frames?from=0&count=40 HTTP/1.1\r\n"
+                f"Host: 127.0.0.1:{r.port}\r\n\r\n".encode()
+            )
+            c.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, b"\x01\x00\x00\x00\x00\x00\x00\x00")
+            c.close()  # reset
+        c = socket.create_connection(("127.0.0.1", r.port))
+        c.sendall(b"GET /t/")  # and mid-request
+        c.close()
+        time.sleep(0.5)
+        assert capfd.readouterr().err == ""
+
+        def broken(f: int) -> np.ndarray:
+            raise RuntimeError("the deformer broke\nbadly")
+
+        s.player.moving[0] = type(s.player.moving[0])("high-res", 8, lambda f, out, d: broken(f))
+        status, msg = raw(r, f"/t/{r.token}/api/frames?from=0")
+        assert status == 500 and b"RuntimeError" in msg
+        assert raw(r, f"/t/{r.token}/api/scene")[0] == 200  # still serving
+    err = capfd.readouterr().err
+    assert err.count("\n") == 1 and "RuntimeError: the deformer broke badly" in err, err
+    assert r.token not in err and "Traceback" not in err
 
 
 def test_post_saves_a_valid_skeleton_only(fit_server):
@@ -166,21 +292,96 @@ def test_post_saves_a_valid_skeleton_only(fit_server):
     assert read_skeleton(out)[0]["positions"] == good["positions"]
 
 
-def test_animated_layer_images_follow_the_frame():
+def view_session(n: int = 40, **kw: Any) -> Session:
     m = box_mesh()
-    mo = motion(4)
-    s = Session(
+    return Session(
         mode="view",
-        layers={"high-res": m},
-        motion=mo,
+        layers={"high-res": m, "control": box_mesh(-1.2, 1.2)},
+        motion=motion(n),
         animate={"high-res": lambda i: m.vertices + np.float32([0.5 * i, 0, 0])},
-        size=(64, 64),
+        **kw,
     )
+
+
+def test_frames_are_binary_records_computed_on_demand():
+    s = view_session(10)
     with start(s) as r:
-        p = f"/t/{r.token}/api/image/high-res/front.png"
-        a, b = raw(r, p + "?frame=0")[1], raw(r, p + "?frame=3")[1]
-        assert a != b
-        assert raw(r, p + "?frame=9")[0] == 400
+        sc = json.loads(raw(r, f"/t/{r.token}/api/scene")[1])["clip"]
+        assert sc["frames"] == 10 and sc["fps"] == 20.0 and sc["names"] == SKELETON["names"]
+        lay = sc["layout"]
+        assert lay["moving"] == [{"name": "high-res", "vertices": 8}]
+        assert lay["floats_per_frame"] == 3 * (4 + 8) and sc["frame_bytes"] == 4 * 3 * 12
+        status, data = raw(r, f"/t/{r.token}/api/frames?from=2&count=3&step=3")
+        assert status == 200
+        rec = np.frombuffer(data, "<f4").reshape(3, 12, 3)  # frames 2, 5, 8
+        mo = motion(10)
+        for k, f in enumerate((2, 5, 8)):
+            np.testing.assert_allclose(rec[k, :4], mo["frames"][f], atol=1e-6)
+            np.testing.assert_allclose(rec[k, 4:], box_mesh().vertices + [0.5 * f, 0, 0])
+        # the count is cut at the clip's end; out-of-range and malformed numbers are 400
+        assert len(raw(r, f"/t/{r.token}/api/frames?from=8&count=50")[1]) == 2 * 144
+        for q in ("from=10", "from=-1", "from=abc", "from=1e3", "from=1&count=0",
+                  "from=1&step=0", "count=3", "from=1&from=2", "from=" + "9" * 400):  # fmt: skip
+            status, msg = raw(r, f"/t/{r.token}/api/frames?{q}")
+            assert status == 400, (q, msg)
+        # static layers come as binary arrays too
+        faces = np.frombuffer(raw(r, f"/t/{r.token}/api/layer/control/faces.bin")[1], "<u4")
+        np.testing.assert_array_equal(faces.reshape(-1, 3), box_mesh().faces)
+        rest = np.frombuffer(raw(r, f"/t/{r.token}/api/layer/control/rest.bin")[1], "<f4")
+        np.testing.assert_array_equal(rest.reshape(-1, 3), box_mesh(-1.2, 1.2).vertices)
+        assert raw(r, f"/t/{r.token}/api/layer/control/uv.bin")[0] == 404  # no UVs
+        assert raw(r, f"/t/{r.token}/api/texture.png")[0] == 404
+        assert raw(r, f"/t/{r.token}/api/motion")[0] == 404  # no JSON of the whole clip
+
+
+def test_frame_memory_is_bounded_whatever_the_clip_length():
+    from layeranim_rs.web import player
+
+    p = player.from_positions(["a", "b"], [-1, 0], 30.0, np.zeros((1_000_000, 2, 3)))
+    assert p.memory_bound == player.CONCURRENT_CHUNKS * player.CHUNK_BYTES
+    buf, n = p.chunk(0, 10**9)
+    p.release()
+    assert n == p.max_chunk_frames and buf.nbytes <= player.CHUNK_BYTES
+    # a frame larger than a chunk still goes, alone
+    big = player.from_positions(
+        ["a"], [-1], 30.0, np.zeros((3, 1, 3)),
+        {"x": (player.CHUNK_BYTES // 12 + 5, lambda f: np.zeros((player.CHUNK_BYTES // 12 + 5, 3)))},
+    )  # fmt: skip
+    buf, n = big.chunk(0, 3)
+    big.release()
+    assert n == 1 and big.memory_bound == 2 * big.bytes_per_frame
+
+
+def test_paper_colourings_come_from_the_core():
+    from layeranim_rs.render import segment_colors
+    from layeranim_rs.web.player import FALLBACK_RGB, paper_colorings
+
+    tri = la.TriMesh(np.float32([[0, 0, 0], [1, 0, 0], [0, 1, 0]]), np.uint32([[0, 1, 2]]))
+
+    class Model:  # high-res vertices 3 and 4 lie beyond tri's normal volumes
+        highres = la.TriMesh(
+            np.float32([[0.2, 0.2, 0.1], [0.3, 0.2, 0.1], [0.2, 0.3, 0.1], [3, 3, 0.1], [3.1, 3, 0.1]]),
+            np.uint32([[0, 1, 2], [1, 3, 4], [0, 1, 2]]),
+        )
+        surface_binding = la.SurfaceBinding.bind(highres, tri)
+        control = box_mesh()  # (the segments need a closed control)
+        skeleton_binding = la.SkeletonBinding.bind(
+            control, la.Skeleton(["a", "b"], [-1, 0], np.array([[0, -0.8, 0.0], [0, 1.4, 0]]))
+        )
+
+    c = paper_colorings(Model)
+    np.testing.assert_array_equal(
+        c["high-res"]["fig9"], Model.surface_binding.face_colours(Model.highres)
+    )
+    np.testing.assert_array_equal(
+        c["control"]["segments"],
+        segment_colors(Model.control, Model.skeleton_binding.segments),
+    )
+    fb = set(Model.surface_binding.fallback_vertices.tolist())
+    assert fb, "the open control leaves fallbacks"
+    want = [any(int(v) in fb for v in f) for f in Model.highres.faces]
+    got = [tuple(x) == FALLBACK_RGB for x in c["high-res"]["fallback"]]
+    assert got == want
 
 
 def test_initial_skeleton_runs_along_the_longest_axis():

@@ -125,7 +125,7 @@ class Player:
         if count < 1 or step < 1:
             raise ValueError("count and step must be at least 1")
         count = min(count, self.max_chunk_frames)
-        return np.arange(start, self.n_frames, step, dtype=np.int64)[:count]
+        return np.arange(start, min(self.n_frames, start + count * step), step, dtype=np.int64)
 
     def joints(self, frames: npt.NDArray[np.int64]) -> npt.NDArray[np.float64]:
         """World joint positions ``(len(frames), joints, 3)``."""

@@ -99,6 +99,15 @@ async function loadLayer(info) {
   gl.enableVertexAttribArray(0);
   gl.vertexAttribIPointer(0, 1, gl.UNSIGNED_INT, 0, 0);
   gl.bindVertexArray(null);
+  // plain shading needs no per-corner data: welded, indexed drawing shades each
+  // vertex once instead of once per corner
+  L.ivao = gl.createVertexArray();
+  gl.bindVertexArray(L.ivao);
+  buffer(Uint32Array.from({ length: L.n }, (_, i) => i));
+  gl.enableVertexAttribArray(0);
+  gl.vertexAttribIPointer(0, 1, gl.UNSIGNED_INT, 0, 0);
+  gl.bindBuffer(gl.ELEMENT_ARRAY_BUFFER, buffer(faces, gl.ELEMENT_ARRAY_BUFFER));
+  gl.bindVertexArray(null);
   if (!info.animated) setPositions(L, await bin("api/layer/" + info.name + "/rest.bin", Float32Array));
   if (info.name === "control") {
     L.edges = GL.edges(faces);
@@ -292,11 +301,18 @@ function drawSurface(L, m, opts) {
   gl.uniform1i(P.u.u_flat, opts.flat ? 1 : 0);
   gl.uniform3fv(P.u.u_base, opts.base);
   gl.uniform1f(P.u.u_alpha, opts.alpha);
-  gl.bindVertexArray(L.vao);
-  if (opts.mode !== 2) gl.disableVertexAttribArray(2), gl.vertexAttrib3f(2, 0, 0, 0);
-  else gl.enableVertexAttribArray(2);
-  if (!L.info.textured) gl.vertexAttrib2f(1, 0, 0);
-  gl.drawArrays(gl.TRIANGLES, 0, 3 * L.m);
+  if (opts.mode === 0) {
+    gl.bindVertexArray(L.ivao);
+    gl.vertexAttrib2f(1, 0, 0);
+    gl.vertexAttrib3f(2, 0, 0, 0);
+    gl.drawElements(gl.TRIANGLES, 3 * L.m, gl.UNSIGNED_INT, 0);
+  } else {
+    gl.bindVertexArray(L.vao);
+    if (opts.mode !== 2) gl.disableVertexAttribArray(2), gl.vertexAttrib3f(2, 0, 0, 0);
+    else gl.enableVertexAttribArray(2);
+    if (!L.info.textured) gl.vertexAttrib2f(1, 0, 0);
+    gl.drawArrays(gl.TRIANGLES, 0, 3 * L.m);
+  }
   gl.bindVertexArray(null);
 }
 
