@@ -7,6 +7,7 @@ with no console errors."""
 from __future__ import annotations
 
 import http.client
+import io
 import json
 import shutil
 import time
@@ -317,7 +318,9 @@ def test_frames_are_binary_records_computed_on_demand():
         mo = motion(10)
         for k, f in enumerate((2, 5, 8)):
             np.testing.assert_allclose(rec[k, :4], mo["frames"][f], atol=1e-6)
-            np.testing.assert_allclose(rec[k, 4:], box_mesh().vertices + [0.5 * f, 0, 0])
+            np.testing.assert_allclose(
+                rec[k, 4:], box_mesh().vertices + np.float32([0.5 * f, 0, 0])
+            )
         # the count is cut at the clip's end; out-of-range and malformed numbers are 400
         assert len(raw(r, f"/t/{r.token}/api/frames?from=8&count=50")[1]) == 2 * 144
         for q in ("from=10", "from=-1", "from=abc", "from=1e3", "from=1&count=0",
@@ -343,10 +346,10 @@ def test_frame_memory_is_bounded_whatever_the_clip_length():
     p.release()
     assert n == p.max_chunk_frames and buf.nbytes <= player.CHUNK_BYTES
     # a frame larger than a chunk still goes, alone
+    n_big = player.CHUNK_BYTES // 12 + 5
     big = player.from_positions(
-        ["a"], [-1], 30.0, np.zeros((3, 1, 3)),
-        {"x": (player.CHUNK_BYTES // 12 + 5, lambda f: np.zeros((player.CHUNK_BYTES // 12 + 5, 3)))},
-    )  # fmt: skip
+        ["a"], [-1], 30.0, np.zeros((3, 1, 3)), {"x": (n_big, lambda f: np.zeros((n_big, 3)))}
+    )
     buf, n = big.chunk(0, 3)
     big.release()
     assert n == 1 and big.memory_bound == 2 * big.bytes_per_frame
@@ -360,7 +363,9 @@ def test_paper_colourings_come_from_the_core():
 
     class Model:  # high-res vertices 3 and 4 lie beyond tri's normal volumes
         highres = la.TriMesh(
-            np.float32([[0.2, 0.2, 0.1], [0.3, 0.2, 0.1], [0.2, 0.3, 0.1], [3, 3, 0.1], [3.1, 3, 0.1]]),
+            np.float32(
+                [[0.2, 0.2, 0.1], [0.3, 0.2, 0.1], [0.2, 0.3, 0.1], [3, 3, 0.1], [3.1, 3, 0.1]]
+            ),
             np.uint32([[0, 1, 2], [1, 3, 4], [0, 1, 2]]),
         )
         surface_binding = la.SurfaceBinding.bind(highres, tri)
@@ -518,19 +523,43 @@ def test_fit_page_drag_in_side_view_keeps_x(browser, fit_server):
     assert console_errors(d) == []
 
 
+BACKGROUND = np.array([233, 235, 239])  # the viewer's clear colour
+
+
+def canvas_rgb(d: Any) -> np.ndarray:
+    """The viewer's WebGL canvas as an RGB array (it keeps its drawing buffer)."""
+    import base64
+
+    from PIL import Image
+
+    url = d.execute_script("return document.getElementById('view').toDataURL('image/png')")
+    with Image.open(io.BytesIO(base64.b64decode(url.split(",", 1)[1]))) as im:
+        return np.asarray(im.convert("RGB"), dtype=np.int16)
+
+
+def drawn(img: np.ndarray) -> np.ndarray:
+    return np.abs(img - BACKGROUND).max(axis=-1) > 12
+
+
+def grey_mesh(img: np.ndarray) -> int:
+    """Pixels of the shaded grey high-res mesh: drawn, unsaturated, not dark (the
+    skeleton is orange joints on near-black bones, the control blue)."""
+    sat = img.max(axis=-1) - img.min(axis=-1)
+    return int((drawn(img) & (sat < 30) & (img.mean(axis=-1) > 70)).sum())
+
+
+def saturated(img: np.ndarray) -> int:
+    return int((drawn(img) & (img.max(axis=-1) - img.min(axis=-1) > 70)).sum())
+
+
 def test_viewer_plays_scrubs_and_toggles(browser):
     d = browser
-    m = box_mesh()
-    s = Session(
-        mode="view", layers={"high-res": m, "control": box_mesh(-1.2, 1.2)}, motion=motion()
-    )
-    with start(s) as r:
+    with start(view_session()) as r:
         d.get(r.url)
-        wait_for(d, "return window.LA_STATE && window.LA_STATE.ready")
-        assert d.execute_script("return window.LA_STATE.motion.fps") == 20.0
-        wait_for(d, "return window.LA_STATE.frame >= 3")  # playing advances frames
-        label = d.find_element("id", "frame-label").text
-        assert label.startswith("frame ")
+        wait_for(d, "return window.LA_STATE && window.LA_STATE.ready && window.LA_STATE.shown >= 0")
+        assert d.execute_script("return window.LA_STATE.clip.fps") == 20.0
+        wait_for(d, "return window.LA_STATE.shown >= 3")  # playing advances frames
+        assert d.find_element("id", "frame-label").text.startswith("frame ")
         # pause, then scrub with the slider
         d.find_element("id", "play").click()
         assert d.execute_script("return window.LA_STATE.playing") is False
@@ -538,28 +567,149 @@ def test_viewer_plays_scrubs_and_toggles(browser):
             "const s = document.getElementById('slider'); s.value = '17';"
             "s.dispatchEvent(new Event('input'));"
         )
-        assert d.execute_script("return window.LA_STATE.frame") == 17
+        wait_for(d, "return window.LA_STATE.shown === 17")
         assert "frame 17 / 39" in d.find_element("id", "frame-label").text
-        # toggles redraw without errors; hiding everything leaves an empty canvas
+        # hiding every layer leaves the background alone
         for name in ("skeleton", "control", "high-res"):
             d.find_element("id", f"show-{name}").click()
-        blank = d.execute_script(
-            "const c = document.getElementById('view');"
-            "const a = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;"
-            "return a.every(v => v === 0);"
-        )
-        assert blank
+        time.sleep(0.3)
+        assert not drawn(canvas_rgb(d)).any()
         d.find_element("id", "show-skeleton").click()
-        drawn = d.execute_script(
-            "const c = document.getElementById('view');"
-            "const a = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;"
-            "return a.some(v => v !== 0);"
-        )
-        assert drawn
+        wait_for(d, "return true")
+        time.sleep(0.3)
+        assert drawn(canvas_rgb(d)).sum() > 20
         # play again: the frame moves on from 17
         d.find_element("id", "play").click()
-        wait_for(d, "return window.LA_STATE.frame !== 17")
+        wait_for(d, "return window.LA_STATE.shown !== 17")
         assert console_errors(d) == []
+
+
+# ------------------------------------------------------------- the demo model
+
+
+@pytest.fixture(scope="module")
+def demo_files(tmp_path_factory: Any) -> dict[str, Any]:
+    """The demo subject at a small size (20k faces) as a layered bundle, and a
+    generated 5,000-frame clip as BVH."""
+    _chromium()
+    from layeranim_rs.benchmarks.viewer import demo_model, generated_clip
+    from layeranim_rs.motion import save_motion
+    from layeranim_rs.pipeline.bundle import save_bundle
+    from layeranim_rs.pipeline.layered import to_bundle
+
+    d = tmp_path_factory.mktemp("demo")
+    model = demo_model(20_000)
+    save_bundle(to_bundle(model), d / "model.lam")
+    save_motion(generated_clip(model.skeleton, 5000), d / "clip.bvh")
+    return {
+        "dir": d,
+        "model": d / "model.lam",
+        "clip": d / "clip.bvh",
+        "faces": model.highres.n_faces,
+    }
+
+
+def rss(pid: int) -> int:
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) * 1024
+    raise AssertionError("no VmRSS")
+
+
+def test_viewer_plays_the_demo_model(browser, demo_files):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import threading
+
+    from selenium.webdriver.common.action_chains import ActionChains
+
+    shots = demo_files["dir"]
+    d = browser
+    p = subprocess.Popen(
+        [sys.executable, "-m", "layeranim_rs", "view", str(demo_files["model"]),
+         "--motion", str(demo_files["clip"]), "--no-browser"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        env=dict(os.environ, PYTHONUNBUFFERED="1"),
+    )  # fmt: skip
+    try:
+        assert p.stdout is not None
+        lines = [p.stdout.readline() for _ in range(3)]
+        url = lines[0].split("open ", 1)[1].strip()
+        assert "5,000 frames at 120 fps" in lines[1], lines
+        d.get(url)
+        # mesh pixels, not only the skeleton, within 2 s of opening (page clock)
+        wait_for(d, "return window.LA_STATE && window.LA_STATE.firstMeshAt !== null", 10)
+        first = d.execute_script("return window.LA_STATE.firstMeshAt")
+        img = canvas_rgb(d)
+        assert grey_mesh(img) > 3000, grey_mesh(img)
+        assert first < 2000, f"first mesh frame drawn {first:.0f} ms after opening"
+        scene = d.execute_script("return window.LA_STATE.scene")
+        bound = scene["clip"]["server_frame_memory"]
+        assert scene["clip"]["frames"] == 5000
+        assert d.find_element("id", "status").text.startswith("5000 frames at 120 fps")
+        # playback: frames advance, while the server's memory stays within the bound
+        base = rss(p.pid)
+        peak = [base]
+        stop = threading.Event()
+
+        def sample() -> None:
+            while not stop.wait(0.02):
+                peak[0] = max(peak[0], rss(p.pid))
+
+        t = threading.Thread(target=sample, daemon=True)
+        t.start()
+        seen = set()
+        t0, f0 = time.monotonic(), d.execute_script("return window.LA_STATE.frame")
+        while time.monotonic() < t0 + 4:
+            seen.add(d.execute_script("return window.LA_STATE.shown"))
+            time.sleep(0.1)
+        f1, dt = d.execute_script("return window.LA_STATE.frame"), time.monotonic() - t0
+        stop.set()
+        t.join()
+        # new frames are drawn, and the playhead keeps the clip's time (120 fps):
+        # when drawing is slow (software WebGL on a busy machine) frames are skipped
+        assert len(seen) >= 4, sorted(seen)
+        assert f1 - f0 > 0.5 * 120 * dt, (f0, f1, dt)
+        assert peak[0] - base <= bound, (peak[0] - base, bound)
+        d.save_screenshot(str(shots / "playing.png"))
+        # orbiting changes the picture
+        d.find_element("id", "play").click()
+        time.sleep(0.5)
+        before = canvas_rgb(d)
+        el = d.find_element("id", "view")
+        ActionChains(d, duration=50).move_to_element(el).click_and_hold().move_by_offset(
+            160, 40
+        ).release().perform()
+        time.sleep(0.5)
+        after = canvas_rgb(d)
+        changed = (np.abs(after - before).max(axis=-1) > 30).mean()
+        assert changed > 0.01, changed
+        d.save_screenshot(str(shots / "orbited.png"))
+        # fig. 9 colours the high-res mesh by control triangle
+        grey_before, sat_before = grey_mesh(after), saturated(after)
+        d.find_element("id", "fig-fig9").click()
+        wait_for(d, "return window.LA_STATE.colorings['high-res'] === 'fig9'")
+        time.sleep(0.5)
+        fig9 = canvas_rgb(d)
+        assert saturated(fig9) > sat_before + 3000, (saturated(fig9), sat_before)
+        assert grey_mesh(fig9) < grey_before / 3
+        d.save_screenshot(str(shots / "fig9.png"))
+        d.find_element("id", "fig-segments").click()
+        wait_for(d, "return window.LA_STATE.colorings.control === 'segments'")
+        d.find_element("id", "show-high-res").click()
+        time.sleep(0.5)
+        d.save_screenshot(str(shots / "segments.png"))
+        assert console_errors(d) == []
+        d.get("about:blank")  # close the page: its connections go away
+        time.sleep(0.5)
+    finally:
+        p.send_signal(signal.SIGINT)
+        out, err = p.communicate(timeout=30)
+    assert p.returncode == 0 and "stopped" in out
+    assert err == "", err  # a clean terminal: no tracebacks from closed connections
+    print(f"screenshots in {shots}; first mesh frame at {first:.0f} ms")
 
 
 # ------------------------------------------------------------- the commands
@@ -656,8 +806,9 @@ def test_view_command_serves_the_motion(tmp_path):
     ):
         assert url.endswith("/view.html")
         base = url.rsplit("/", 1)[0]
-        m = json.loads(_get(base + "/api/motion")[1])
-        assert m["fps"] == 20.0 and len(m["frames"]) == 5
+        clip = json.loads(_get(base + "/api/scene")[1])["clip"]
+        assert clip["fps"] == 20.0 and clip["frames"] == 5
+        assert len(_get(base + "/api/frames?from=0&count=5")[1]) == 5 * 4 * 3 * 4
 
 
 # ------------------------------------------------------------- the project's skeleton

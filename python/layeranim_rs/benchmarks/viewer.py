@@ -23,7 +23,8 @@ import numpy as np
 
 CLIENT = r"""
 import http.client, json, sys, threading, time
-port, token, frames, conns, chunk = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4]), int(sys.argv[5])
+port, token = sys.argv[1], sys.argv[2]
+frames, conns, chunk = (int(x) for x in sys.argv[3:6])
 base = "/t/%s/" % token
 def get(c, path):
     c.request("GET", base + path, headers={"Host": "127.0.0.1:" + port})
@@ -118,7 +119,16 @@ def main() -> None:
     with start(s) as r:
         for conns, chunk in ((1, 1), (1, 8), (2, 8)):
             out = subprocess.run(
-                [sys.executable, "-c", CLIENT, str(r.port), r.token, str(n), str(conns), str(chunk)],
+                [
+                    sys.executable,
+                    "-c",
+                    CLIENT,
+                    str(r.port),
+                    r.token,
+                    str(n),
+                    str(conns),
+                    str(chunk),
+                ],
                 capture_output=True,
                 text=True,
                 check=True,
@@ -162,8 +172,8 @@ def main() -> None:
     for name, fps, first in rows:
         print(f"| {name} | {fps:.1f} | {'—' if first != first else f'{first:.0f}'} |")
     print(
-        f"\nserver RSS {rss0 / 2**20:.0f} MiB before streaming, {peak[0] / 2**20:.0f} MiB at most while "
-        f"streaming (stated bound on frame memory: "
+        f"\nserver RSS {rss0 / 2**20:.0f} MiB before streaming, {peak[0] / 2**20:.0f} MiB at "
+        f"most while streaming (stated bound on frame memory: "
         f"{clip.memory_bound / 2**20:.0f} MiB)"
     )
 

@@ -44,9 +44,7 @@ def register(sub: Any) -> None:
     p.add_argument("--scale", default="1", help="length scale or unit of the motion (m, cm…)")
     p.add_argument("--control", metavar="C", help="control model mesh file (with a MESH file)")
     p.add_argument("--port", type=int, default=0, help="port (default: a free one)")
-    p.add_argument(
-        "--size", default="480x480", help="WIDTHxHEIGHT of the server's still pictures"
-    )
+    p.add_argument("--size", default="480x480", help="WIDTHxHEIGHT of the server's still pictures")
     p.add_argument("--no-browser", action="store_true", help="print the URL only")
     p.set_defaults(run=run)
 

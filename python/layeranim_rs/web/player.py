@@ -163,7 +163,9 @@ class Player:
     def bounds(self) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
         """The box the joints and moving layers pass through, from
         :data:`BOUND_SAMPLES` frames spread over the clip."""
-        frames = np.unique(np.linspace(0, self.n_frames - 1, BOUND_SAMPLES).round().astype(np.int64))
+        frames = np.unique(
+            np.linspace(0, self.n_frames - 1, BOUND_SAMPLES).round().astype(np.int64)
+        )
         lo = np.full(3, np.inf)
         hi = np.full(3, -np.inf)
         for f in frames:
@@ -281,8 +283,10 @@ def paper_colorings(model: Any) -> dict[str, dict[str, npt.NDArray[np.uint8]]]:
     hr, sb = model.highres, model.surface_binding
     fallback = np.zeros(hr.n_vertices, dtype=bool)
     fallback[np.asarray(sb.fallback_vertices, dtype=np.int64)] = True
-    marked = fallback[np.asarray(hr.faces, dtype=np.int64)].any(axis=1)
-    fb = np.where(marked[:, None], np.uint8(FALLBACK_RGB), np.uint8(PLAIN_RGB)).astype(np.uint8)
+    marked = np.asarray(fallback[np.asarray(hr.faces, dtype=np.int64)].any(axis=1))
+    fb = np.where(
+        marked[:, None], np.array(FALLBACK_RGB, np.uint8), np.array(PLAIN_RGB, np.uint8)
+    ).astype(np.uint8)
     return {
         "high-res": {"fig9": np.asarray(sb.face_colours(hr), dtype=np.uint8), "fallback": fb},
         "control": {

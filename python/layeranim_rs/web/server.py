@@ -138,12 +138,12 @@ class Session:
                 self.like = self.skeleton
             self.skeleton = skeleton_to_simple(self.skeleton)
         if self.player is None and self.motion is not None:
-            m = self.motion
+            mo = self.motion
             self.player = from_positions(
-                m["names"],
-                m["parents"],
-                m["fps"],
-                m["frames"],
+                mo["names"],
+                mo["parents"],
+                mo["fps"],
+                mo["frames"],
                 {k: (self.layers[k].n_vertices, fn) for k, fn in self.animate.items()},
             )
         if self.mode == "view" and self.player is None:
@@ -423,8 +423,10 @@ class _Handler(BaseHTTPRequestHandler):
                 return
             self.server.errors += 1
             where = "/".join(urlsplit(self.path).path.split("/")[3:])  # no token in logs
-            _say(f"layeranim {self.server.session.mode}: {self.command} {where}: "
-                 f"{type(e).__name__}: {e}")
+            _say(
+                f"layeranim {self.server.session.mode}: {self.command} {where}: "
+                f"{type(e).__name__}: {e}"
+            )
             try:
                 self._error(HTTPStatus.INTERNAL_SERVER_ERROR, f"{type(e).__name__}: {e}")
             except Exception:
@@ -521,7 +523,7 @@ class _Handler(BaseHTTPRequestHandler):
             self.send_header("Cross-Origin-Resource-Policy", "same-origin")
             self.end_headers()
             if self.command != "HEAD":
-                self.wfile.write(memoryview(buf).cast("B"))
+                self.wfile.write(buf.data.cast("B"))
         finally:
             p.release()
 
@@ -572,6 +574,8 @@ class Running:
         self._server = server
         self._thread = thread
         host, port = server.server_address[:2]
+        if isinstance(host, bytes):
+            host = host.decode()
         self.port = int(port)
         self.token = server.token
         self.base = f"http://{host}:{port}/t/{server.token}/"

@@ -7,7 +7,7 @@
 
 const state = {
   ready: false, scene: null, clip: null, frame: 0, shown: -1, playing: true, time: 0, speed: 1,
-  step: 1, drawnFrames: 0, firstMeshAt: null, displayFps: 0, serverFps: 0, errors: [],
+  step: 1, drawnFrames: 0, firstMeshAt: null, displayFps: 0, serverFps: 0, errors: [], colorings: {},
 };
 window.LA_STATE = state;
 
@@ -163,6 +163,7 @@ async function useColoring(L, kind) {
   gl.vertexAttribPointer(2, 3, gl.UNSIGNED_BYTE, true, 0, 0);
   gl.bindVertexArray(null);
   L.colorKind = kind;
+  state.colorings[L.info.name] = kind;
 }
 
 function setPositions(L, p) {
