@@ -584,6 +584,32 @@ def test_viewer_plays_scrubs_and_toggles(browser):
         assert console_errors(d) == []
 
 
+def test_viewer_draws_the_texture(browser):
+    d = browser
+    b = box_mesh()
+    uv = np.ascontiguousarray((b.vertices[:, :2] + 1) / 2, dtype=np.float32)
+    textured = la.TriMesh(b.vertices, b.faces, uvs=uv, uv_faces=b.faces)
+    tex = np.zeros((8, 8, 4), np.uint8)
+    tex[..., 3] = 255
+    tex[:, :4, 0] = 230  # left half red
+    tex[:, 4:, 2] = 230  # right half blue
+    s = Session(mode="view", layers={"high-res": textured}, motion=motion(4), texture=tex)
+    with start(s) as r:
+        d.get(r.url)
+        wait_for(d, "return window.LA_STATE && window.LA_STATE.shown >= 0")
+        d.find_element("id", "play").click()
+        d.find_element("id", "show-skeleton").click()
+        time.sleep(0.3)
+        img = canvas_rgb(d)
+        red = ((img[..., 0] > 120) & (img[..., 1] < 60) & (img[..., 2] < 60)).sum()
+        blue = ((img[..., 2] > 120) & (img[..., 0] < 60) & (img[..., 1] < 60)).sum()
+        assert red > 500 and blue > 500, (red, blue)
+        d.find_element("id", "show-texture").click()
+        time.sleep(0.3)
+        assert saturated(canvas_rgb(d)) == 0  # plain grey without it
+        assert console_errors(d) == []
+
+
 # ------------------------------------------------------------- the demo model
 
 
