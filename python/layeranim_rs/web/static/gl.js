@@ -69,7 +69,7 @@ const GL = {
   },
 
   // ------------------------------------------------------------ vertex textures
-  TEX_W: 1024,
+  TEX_W: 4096, // × up to 4096 rows (WebGL2 guarantees 2048; GPUs and SwiftShader give 8192+)
 
   // an RGB32F texture holding n points, one texel each, row-major TEX_W wide
   pointTexture(gl, n) {

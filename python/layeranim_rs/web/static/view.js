@@ -231,7 +231,8 @@ function prefetch() {
   if (!state.clip) return;
   const n = frameCount(), step = state.playing ? state.step : 1;
   const horizon = state.playing
-    ? Math.min(capacity - 8, Math.max(8, Math.ceil(state.clip.fps * state.speed / step)))
+    ? Math.min(Math.max(1, capacity - Math.max(2, capacity >> 3)),
+      Math.max(8, Math.ceil(state.clip.fps * state.speed / step)))
     : 1;
   for (const e of inflight.values()) { // requests far from the playhead are stale
     const first = Math.min(...e.frames);
@@ -488,7 +489,7 @@ async function main() {
   state.scene = await LA.getJSON("api/scene");
   state.clip = state.scene.clip;
   const c = state.clip;
-  capacity = Math.max(16, Math.min(1200, Math.floor((96 << 20) / (4 * c.layout.floats_per_frame))));
+  capacity = Math.max(4, Math.min(1200, Math.floor((96 << 20) / (4 * c.layout.floats_per_frame))));
   request(0, Math.min(2, c.frames), 1); // the first frame is on its way while the meshes load
   await Promise.all(state.scene.layers.map(loadLayer));
   const hasLayer = (n) => n in layers;
