@@ -617,7 +617,6 @@ def test_viewer_draws_the_texture(browser):
 def demo_files(tmp_path_factory: Any) -> dict[str, Any]:
     """The demo subject at a small size (20k faces) as a layered bundle, and a
     generated 5,000-frame clip as BVH."""
-    _chromium()
     from layeranim_rs.benchmarks.viewer import demo_model, generated_clip
     from layeranim_rs.motion import save_motion
     from layeranim_rs.pipeline.bundle import save_bundle
@@ -633,6 +632,49 @@ def demo_files(tmp_path_factory: Any) -> dict[str, Any]:
         "clip": d / "clip.bvh",
         "faces": model.highres.n_faces,
     }
+
+
+def test_view_command_on_a_bundle_deforms_every_layer(demo_files):
+    from layeranim_rs.cli import build_parser
+    from layeranim_rs.commands.view import build_session
+    from layeranim_rs.motion import load_motion
+    from layeranim_rs.pipeline.bundle import load_bundle
+    from layeranim_rs.pipeline.layered import from_bundle
+
+    args = build_parser().parse_args(
+        ["view", str(demo_files["model"]), "--motion", str(demo_files["clip"])]
+    )
+    s = build_session(args)
+    p = s.player
+    assert p is not None and p.n_frames == 5000 and round(p.fps) == 120
+    assert [m.name for m in p.moving] == ["control", "high-res"]
+    assert set(s.colorings) == {"high-res", "control"}
+    assert set(s.colorings["high-res"]) == {"fig9", "fallback"}
+    # the streamed frame is the layered model's own deformation of that frame
+    model = from_bundle(load_bundle(demo_files["model"]), "m")
+    motion = load_motion(demo_files["clip"])
+    buf, n = p.chunk(4321, 1)
+    p.release()
+    (f, control, highres) = next(model.animate(motion, range(4321, 4322)))
+    j3, c3 = 3 * p.n_joints, 3 * model.control.n_vertices
+    np.testing.assert_array_equal(buf[j3 : j3 + c3], control.reshape(-1))
+    np.testing.assert_array_equal(buf[j3 + c3 :], highres.reshape(-1))
+    joints = model.skeleton.fk(motion.pose(4321))[0]
+    np.testing.assert_allclose(buf[:j3].reshape(-1, 3), joints, atol=1e-5)
+
+
+def test_a_clip_on_a_still_mesh_moves_the_skeleton_only():
+    from layeranim_rs.benchmarks.viewer import generated_clip
+    from layeranim_rs.web.player import from_motion
+
+    sk = la.Skeleton(["a", "b", "c"], [-1, 0, 1], np.array([[0, 0, 0], [0, 1.0, 0], [0, 1, 0]]))
+    mo = generated_clip(sk, 50)
+    p = from_motion(mo)
+    buf, n = p.chunk(3, 4, step=10)  # frames 3, 13, 23, 33
+    p.release()
+    np.testing.assert_allclose(buf.reshape(4, 3, 3), mo.joint_positions()[3:34:10], atol=1e-5)
+    s = Session(mode="view", layers={"high-res": box_mesh()}, player=p)
+    assert s.scene()["layers"][0]["animated"] is False
 
 
 def rss(pid: int) -> int:
