@@ -663,6 +663,27 @@ def test_view_command_on_a_bundle_deforms_every_layer(demo_files):
     np.testing.assert_allclose(buf[:j3].reshape(-1, 3), joints, atol=1e-5)
 
 
+def test_view_command_refuses_bad_motions_in_one_line(demo_files, tmp_path):
+    import subprocess
+    import sys
+
+    (tmp_path / "deep.json").write_text("[" * 100_000)
+    (tmp_path / "pos.json").write_text(json.dumps(motion(3)))
+    (tmp_path / "cut.json").write_text('{"fps": 30, "frames": [[[0, 0')
+    for name, says in (
+        ("deep.json", "nested too deeply"),
+        ("pos.json", "joint positions alone cannot drive a layered model"),
+        ("cut.json", "cut.json:1:"),
+    ):
+        r = subprocess.run(
+            [sys.executable, "-m", "layeranim_rs", "view", str(demo_files["model"]),
+             "--motion", str(tmp_path / name), "--no-browser"],
+            capture_output=True, text=True, timeout=60,
+        )  # fmt: skip
+        assert r.returncode == 1 and r.stderr.count("\n") == 1, r.stderr
+        assert says in r.stderr and "Traceback" not in r.stderr
+
+
 def test_a_clip_on_a_still_mesh_moves_the_skeleton_only():
     from layeranim_rs.benchmarks.viewer import generated_clip
     from layeranim_rs.web.player import from_motion

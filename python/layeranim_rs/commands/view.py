@@ -81,9 +81,16 @@ def build_session(args: argparse.Namespace) -> Any:
     size = parse_size(args.size)
     motion_path = Path(args.motion)
     scale = resolve_scale(args.scale)
+    # (read first: a JSON file nested too deeply is refused here with one line)
+    simple = _is_simple_motion(motion_path)
     if str(args.mesh).lower().endswith(".lam"):
         if args.control:
             raise ValueError("--control goes with a mesh file; a bundle has its own")
+        if simple is not None:
+            raise ValueError(
+                f"{motion_path}: joint positions alone cannot drive a layered model; give a "
+                "motion with rotations (BVH or key-frame JSON)"
+            )
         return _bundle_session(args.mesh, load_motion(motion_path, scale=scale), size)
     src = open_source(args.mesh)
     layers = {"high-res": src.highres}
@@ -91,7 +98,6 @@ def build_session(args: argparse.Namespace) -> Any:
         layers["control"] = src.control
     if args.control:
         layers["control"] = load_mesh(args.control)
-    simple = _is_simple_motion(motion_path)
     if simple is not None:
         m = validate_motion(simple, str(motion_path))
         if scale != 1.0:
