@@ -610,6 +610,65 @@ def test_viewer_draws_the_texture(browser):
         assert console_errors(d) == []
 
 
+def test_viewer_fallback_toggle_pan_and_zoom(browser):
+    d = browser
+    b = box_mesh()
+    fallback = np.tile(np.uint8([200, 202, 210]), (12, 1))
+    fallback[:6] = (225, 40, 40)  # as if half the faces had fallback vertices
+    s = Session(
+        mode="view", layers={"high-res": b}, motion=motion(4),
+        colorings={"high-res": {"fallback": fallback}},
+    )  # fmt: skip
+    with start(s) as r:
+        d.get(r.url)
+        wait_for(d, "return window.LA_STATE && window.LA_STATE.shown >= 0")
+        d.find_element("id", "play").click()
+        d.find_element("id", "show-skeleton").click()
+        # only the colourings the session has are offered
+        shown = d.execute_script(
+            "return ['fig-fig9', 'fig-segments', 'fig-fallback'].map("
+            "(i) => document.getElementById(i).offsetParent !== null)"
+        )
+        assert shown == [False, False, True]
+        time.sleep(0.3)
+        plain = canvas_rgb(d)
+        red = lambda im: int(((im[..., 0] > 150) & (im[..., 1] < 80) & (im[..., 2] < 80)).sum())  # noqa: E731
+        assert red(plain) == 0
+        d.find_element("id", "fig-fallback").click()
+        wait_for(d, "return window.LA_STATE.colorings['high-res'] === 'fallback'")
+        time.sleep(0.3)
+        assert red(canvas_rgb(d)) > 500
+        # the wheel zooms in: the box covers more of the canvas
+        before = drawn(canvas_rgb(d)).sum()
+        d.execute_script(
+            "document.getElementById('view').dispatchEvent("
+            "new WheelEvent('wheel', {deltaY: -300, bubbles: true, cancelable: true}))"
+        )
+        time.sleep(0.3)
+        assert drawn(canvas_rgb(d)).sum() > 1.3 * before
+        # shift-drag pans: the picture's centre of mass moves right with the drag
+        img = drawn(canvas_rgb(d))
+        x0 = np.nonzero(img)[1].mean()
+        from selenium.webdriver.common.action_chains import ActionChains
+        from selenium.webdriver.common.keys import Keys
+
+        el = d.find_element("id", "view")
+        (
+            ActionChains(d, duration=50)
+            .move_to_element(el)
+            .key_down(Keys.SHIFT)
+            .click_and_hold()
+            .move_by_offset(120, 0)
+            .release()
+            .key_up(Keys.SHIFT)
+            .perform()
+        )
+        time.sleep(0.3)
+        x1 = np.nonzero(drawn(canvas_rgb(d)))[1].mean()
+        assert x1 > x0 + 60, (x0, x1)
+        assert console_errors(d) == []
+
+
 # ------------------------------------------------------------- the demo model
 
 
@@ -653,9 +712,9 @@ def test_view_command_on_a_bundle_deforms_every_layer(demo_files):
     # the streamed frame is the layered model's own deformation of that frame
     model = from_bundle(load_bundle(demo_files["model"]), "m")
     motion = load_motion(demo_files["clip"])
-    buf, n = p.chunk(4321, 1)
+    buf, _n = p.chunk(4321, 1)
     p.release()
-    (f, control, highres) = next(model.animate(motion, range(4321, 4322)))
+    (_f, control, highres) = next(model.animate(motion, range(4321, 4322)))
     j3, c3 = 3 * p.n_joints, 3 * model.control.n_vertices
     np.testing.assert_array_equal(buf[j3 : j3 + c3], control.reshape(-1))
     np.testing.assert_array_equal(buf[j3 + c3 :], highres.reshape(-1))
@@ -691,7 +750,7 @@ def test_a_clip_on_a_still_mesh_moves_the_skeleton_only():
     sk = la.Skeleton(["a", "b", "c"], [-1, 0, 1], np.array([[0, 0, 0], [0, 1.0, 0], [0, 1, 0]]))
     mo = generated_clip(sk, 50)
     p = from_motion(mo)
-    buf, n = p.chunk(3, 4, step=10)  # frames 3, 13, 23, 33
+    buf, _n = p.chunk(3, 4, step=10)  # frames 3, 13, 23, 33
     p.release()
     np.testing.assert_allclose(buf.reshape(4, 3, 3), mo.joint_positions()[3:34:10], atol=1e-5)
     s = Session(mode="view", layers={"high-res": box_mesh()}, player=p)
