@@ -7,6 +7,7 @@ with no console errors."""
 from __future__ import annotations
 
 import http.client
+import io
 import json
 import shutil
 import time
@@ -132,6 +133,15 @@ def test_requests_without_the_token_are_refused(fit_server, path):
         "api/image/high-res/../../x.png",
         "api/image/high-res/top.png",
         "api/image/nope/front.png",
+        "api/layer/high-res/../../x",
+        "api/layer/nope/faces.bin",
+        "api/layer/high-res/faces.bin/..",
+        "api/layer/high-res/colors/../../../etc/passwd",
+        "api/layer/high-res/colors/fig9.bin",
+        "api/layer/..%2f..%2fserver.py/faces.bin",
+        "api/texture.png",
+        "api/frames",
+        "api/frames/../scene",
         "view.html",
         "etc/passwd",
         "//etc/passwd",
@@ -146,6 +156,123 @@ def test_requests_outside_the_served_data_are_refused(fit_server, rest):
 def test_other_host_names_are_refused(fit_server):
     status, _ = raw(fit_server, f"/t/{fit_server.token}/api/scene", host="evil.example:80")
     assert status == 403
+
+
+def send(r: Any, head: str, headers: list[tuple[str, str]], body: bytes = b"") -> tuple[int, bytes]:
+    """A request written byte for byte (repeated and malformed headers as given)."""
+    import socket
+
+    with socket.create_connection(("127.0.0.1", r.port), timeout=10) as c:
+        lines = [head, *(f"{k}: {v}" for k, v in headers)]
+        c.sendall(("\r\n".join(lines) + "\r\n\r\n").encode() + body)
+        c.shutdown(socket.SHUT_WR)
+        data = b""
+        while chunk := c.recv(65536):
+            data += chunk
+    assert data, "the connection was dropped without a response"
+    status = int(data.split(b" ", 2)[1])
+    return status, data.split(b"\r\n\r\n", 1)[1]
+
+
+def host(r: Any) -> tuple[str, str]:
+    return ("Host", f"127.0.0.1:{r.port}")
+
+
+def test_two_host_headers_or_another_port_are_refused(fit_server):
+    r, path = fit_server, f"GET /t/{fit_server.token}/api/scene HTTP/1.1"
+    assert send(r, path, [host(r), ("Connection", "close")])[0] == 200
+    assert send(r, path, [host(r), ("Host", "evil.example")])[0] == 400
+    assert send(r, path, [("Host", "evil.example"), host(r)])[0] == 400
+    assert send(r, path, [("Connection", "close")])[0] == 400  # none
+    assert send(r, path, [("Host", "localhost:1")])[0] == 403  # another port
+    assert send(r, path, [("Host", "localhost"), ("Connection", "close")])[0] == 200
+
+
+def test_other_sites_cannot_read_or_write(fit_server):
+    r, t = fit_server, fit_server.token
+    get = f"GET /t/{t}/api/skeleton HTTP/1.1"
+    for site in ("cross-site", "same-site"):
+        assert send(r, get, [host(r), ("Sec-Fetch-Site", site)])[0] == 403
+    assert send(r, get, [host(r), ("Sec-Fetch-Site", "same-origin")])[0] == 200
+    # the page itself may be opened from anywhere (the token guards it)
+    page = f"GET /t/{t}/fit.html HTTP/1.1"
+    assert send(r, page, [host(r), ("Sec-Fetch-Site", "cross-site")])[0] == 200
+    body = json.dumps(SKELETON).encode()
+    post = f"POST /t/{t}/api/skeleton HTTP/1.1"
+    length = ("Content-Length", str(len(body)))
+    out = fit_server.session.save_to
+    for extra in (
+        [("Origin", "http://evil.example")],
+        [("Origin", "null")],
+        [("Origin", f"http://127.0.0.1:{r.port + 1}")],
+        [("Origin", f"http://127.0.0.1:{r.port}"), ("Origin", "http://evil.example")],
+        [("Sec-Fetch-Site", "cross-site")],
+        [("Sec-Fetch-Site", "none")],
+        [("Origin", f"http://127.0.0.1:{r.port}"), ("Sec-Fetch-Site", "same-site")],
+    ):
+        assert send(r, post, [host(r), length, *extra], body)[0] == 403, extra
+        assert not out.exists()
+    ok = [("Origin", f"http://localhost:{r.port}"), ("Sec-Fetch-Site", "same-origin")]
+    assert send(r, post, [host(r), length, *ok], body)[0] == 200
+    assert out.exists()
+
+
+@pytest.mark.parametrize(
+    "headers, body, code",
+    [
+        ([("Content-Length", "abc")], b"{}", 400),
+        ([("Content-Length", "-5")], b"{}", 400),
+        ([("Content-Length", "2"), ("Content-Length", "2")], b"{}", 400),
+        ([("Content-Length", "1e3")], b"{}", 400),
+        ([("Content-Length", "9" * 30)], b"{}", 400),
+        ([], b"", 400),
+        ([("Content-Length", "0")], b"", 400),
+        ([("Content-Length", str(64 << 20))], b"{}", 413),
+        ([("Transfer-Encoding", "chunked")], b"2\r\n{}\r\n0\r\n\r\n", 411),
+        ([("Content-Length", "100")], b"{}", 400),  # the body ends early
+        ([("Content-Length", "100001")], b"[" * 100_000 + b"1", 400),  # nested too deeply
+        ([("Content-Length", "4")], b"\xff\xfe{}", 400),  # not UTF-8
+        ([("Content-Length", "5000")], b"9" * 5000, 400),  # an over-long integer
+    ],
+)
+def test_malformed_bodies_are_answered_400(fit_server, headers, body, code, capfd):
+    r = fit_server
+    status, msg = send(r, f"POST /t/{r.token}/api/skeleton HTTP/1.1", [host(r), *headers], body)
+    assert status == code, msg
+    assert not r.session.save_to.exists()
+    err = capfd.readouterr().err
+    assert "Traceback" not in err and err == "", err
+
+
+def test_closed_connections_are_silent_and_faults_one_line(capfd):
+    import socket
+
+    s = view_session(40)
+    with start(s) as r:
+        for _ in range(5):  # ask for frames, then hang up before reading them
+            c = socket.create_connection(("127.0.0.1", r.port))
+            c.sendall(
+                f"GET /t/{r.token}/api/frames?from=0&count=40 HTTP/1.1\r\n"
+                f"Host: 127.0.0.1:{r.port}\r\n\r\n".encode()
+            )
+            c.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, b"\x01\x00\x00\x00\x00\x00\x00\x00")
+            c.close()  # reset
+        c = socket.create_connection(("127.0.0.1", r.port))
+        c.sendall(b"GET /t/")  # and mid-request
+        c.close()
+        time.sleep(0.5)
+        assert capfd.readouterr().err == ""
+
+        def broken(f: int) -> np.ndarray:
+            raise RuntimeError("the deformer broke\nbadly")
+
+        s.player.moving[0] = type(s.player.moving[0])("high-res", 8, lambda f, out, d: broken(f))
+        status, msg = raw(r, f"/t/{r.token}/api/frames?from=0")
+        assert status == 500 and b"RuntimeError" in msg
+        assert raw(r, f"/t/{r.token}/api/scene")[0] == 200  # still serving
+    err = capfd.readouterr().err
+    assert err.count("\n") == 1 and "RuntimeError: the deformer broke badly" in err, err
+    assert r.token not in err and "Traceback" not in err
 
 
 def test_post_saves_a_valid_skeleton_only(fit_server):
@@ -166,21 +293,100 @@ def test_post_saves_a_valid_skeleton_only(fit_server):
     assert read_skeleton(out)[0]["positions"] == good["positions"]
 
 
-def test_animated_layer_images_follow_the_frame():
+def view_session(n: int = 40, **kw: Any) -> Session:
     m = box_mesh()
-    mo = motion(4)
-    s = Session(
+    return Session(
         mode="view",
-        layers={"high-res": m},
-        motion=mo,
+        layers={"high-res": m, "control": box_mesh(-1.2, 1.2)},
+        motion=motion(n),
         animate={"high-res": lambda i: m.vertices + np.float32([0.5 * i, 0, 0])},
-        size=(64, 64),
+        **kw,
     )
+
+
+def test_frames_are_binary_records_computed_on_demand():
+    s = view_session(10)
     with start(s) as r:
-        p = f"/t/{r.token}/api/image/high-res/front.png"
-        a, b = raw(r, p + "?frame=0")[1], raw(r, p + "?frame=3")[1]
-        assert a != b
-        assert raw(r, p + "?frame=9")[0] == 400
+        sc = json.loads(raw(r, f"/t/{r.token}/api/scene")[1])["clip"]
+        assert sc["frames"] == 10 and sc["fps"] == 20.0 and sc["names"] == SKELETON["names"]
+        lay = sc["layout"]
+        assert lay["moving"] == [{"name": "high-res", "vertices": 8}]
+        assert lay["floats_per_frame"] == 3 * (4 + 8) and sc["frame_bytes"] == 4 * 3 * 12
+        status, data = raw(r, f"/t/{r.token}/api/frames?from=2&count=3&step=3")
+        assert status == 200
+        rec = np.frombuffer(data, "<f4").reshape(3, 12, 3)  # frames 2, 5, 8
+        mo = motion(10)
+        for k, f in enumerate((2, 5, 8)):
+            np.testing.assert_allclose(rec[k, :4], mo["frames"][f], atol=1e-6)
+            np.testing.assert_allclose(
+                rec[k, 4:], box_mesh().vertices + np.float32([0.5 * f, 0, 0])
+            )
+        # the count is cut at the clip's end; out-of-range and malformed numbers are 400
+        assert len(raw(r, f"/t/{r.token}/api/frames?from=8&count=50")[1]) == 2 * 144
+        for q in ("from=10", "from=-1", "from=abc", "from=1e3", "from=1&count=0",
+                  "from=1&step=0", "count=3", "from=1&from=2", "from=" + "9" * 400):  # fmt: skip
+            status, msg = raw(r, f"/t/{r.token}/api/frames?{q}")
+            assert status == 400, (q, msg)
+        # static layers come as binary arrays too
+        faces = np.frombuffer(raw(r, f"/t/{r.token}/api/layer/control/faces.bin")[1], "<u4")
+        np.testing.assert_array_equal(faces.reshape(-1, 3), box_mesh().faces)
+        rest = np.frombuffer(raw(r, f"/t/{r.token}/api/layer/control/rest.bin")[1], "<f4")
+        np.testing.assert_array_equal(rest.reshape(-1, 3), box_mesh(-1.2, 1.2).vertices)
+        assert raw(r, f"/t/{r.token}/api/layer/control/uv.bin")[0] == 404  # no UVs
+        assert raw(r, f"/t/{r.token}/api/texture.png")[0] == 404
+        assert raw(r, f"/t/{r.token}/api/motion")[0] == 404  # no JSON of the whole clip
+
+
+def test_frame_memory_is_bounded_whatever_the_clip_length():
+    from layeranim_rs.web import player
+
+    p = player.from_positions(["a", "b"], [-1, 0], 30.0, np.zeros((1_000_000, 2, 3)))
+    assert p.memory_bound == player.CONCURRENT_CHUNKS * player.CHUNK_BYTES
+    buf, n = p.chunk(0, 10**9)
+    p.release()
+    assert n == p.max_chunk_frames and buf.nbytes <= player.CHUNK_BYTES
+    # a frame larger than a chunk still goes, alone
+    n_big = player.CHUNK_BYTES // 12 + 5
+    big = player.from_positions(
+        ["a"], [-1], 30.0, np.zeros((3, 1, 3)), {"x": (n_big, lambda f: np.zeros((n_big, 3)))}
+    )
+    buf, n = big.chunk(0, 3)
+    big.release()
+    assert n == 1 and big.memory_bound == 2 * big.bytes_per_frame
+
+
+def test_paper_colourings_come_from_the_core():
+    from layeranim_rs.render import segment_colors
+    from layeranim_rs.web.player import FALLBACK_RGB, paper_colorings
+
+    tri = la.TriMesh(np.float32([[0, 0, 0], [1, 0, 0], [0, 1, 0]]), np.uint32([[0, 1, 2]]))
+
+    class Model:  # high-res vertices 3 and 4 lie beyond tri's normal volumes
+        highres = la.TriMesh(
+            np.float32(
+                [[0.2, 0.2, 0.1], [0.3, 0.2, 0.1], [0.2, 0.3, 0.1], [3, 3, 0.1], [3.1, 3, 0.1]]
+            ),
+            np.uint32([[0, 1, 2], [1, 3, 4], [0, 1, 2]]),
+        )
+        surface_binding = la.SurfaceBinding.bind(highres, tri)
+        control = box_mesh()  # (the segments need a closed control)
+        skeleton_binding = la.SkeletonBinding.bind(
+            control, la.Skeleton(["a", "b"], [-1, 0], np.array([[0, -0.8, 0.0], [0, 1.4, 0]]))
+        )
+
+    c = paper_colorings(Model)
+    np.testing.assert_array_equal(
+        c["high-res"]["fig9"], Model.surface_binding.face_colours(Model.highres)
+    )
+    np.testing.assert_array_equal(
+        c["control"]["segments"],
+        segment_colors(Model.control, Model.skeleton_binding.segments),
+    )
+    fb = set(Model.surface_binding.fallback_vertices.tolist())
+    assert fb, "the open control leaves fallbacks"
+    want = [any(int(v) in fb for v in f) for f in Model.highres.faces]
+    got = [tuple(x) == FALLBACK_RGB for x in c["high-res"]["fallback"]]
+    assert got == want
 
 
 def test_initial_skeleton_runs_along_the_longest_axis():
@@ -317,19 +523,43 @@ def test_fit_page_drag_in_side_view_keeps_x(browser, fit_server):
     assert console_errors(d) == []
 
 
+BACKGROUND = np.array([233, 235, 239])  # the viewer's clear colour
+
+
+def canvas_rgb(d: Any) -> np.ndarray:
+    """The viewer's WebGL canvas as an RGB array (it keeps its drawing buffer)."""
+    import base64
+
+    from PIL import Image
+
+    url = d.execute_script("return document.getElementById('view').toDataURL('image/png')")
+    with Image.open(io.BytesIO(base64.b64decode(url.split(",", 1)[1]))) as im:
+        return np.asarray(im.convert("RGB"), dtype=np.int16)
+
+
+def drawn(img: np.ndarray) -> np.ndarray:
+    return np.abs(img - BACKGROUND).max(axis=-1) > 12
+
+
+def grey_mesh(img: np.ndarray) -> int:
+    """Pixels of the shaded grey high-res mesh: drawn, unsaturated, not dark (the
+    skeleton is orange joints on near-black bones, the control blue)."""
+    sat = img.max(axis=-1) - img.min(axis=-1)
+    return int((drawn(img) & (sat < 30) & (img.mean(axis=-1) > 70)).sum())
+
+
+def saturated(img: np.ndarray) -> int:
+    return int((drawn(img) & (img.max(axis=-1) - img.min(axis=-1) > 70)).sum())
+
+
 def test_viewer_plays_scrubs_and_toggles(browser):
     d = browser
-    m = box_mesh()
-    s = Session(
-        mode="view", layers={"high-res": m, "control": box_mesh(-1.2, 1.2)}, motion=motion()
-    )
-    with start(s) as r:
+    with start(view_session()) as r:
         d.get(r.url)
-        wait_for(d, "return window.LA_STATE && window.LA_STATE.ready")
-        assert d.execute_script("return window.LA_STATE.motion.fps") == 20.0
-        wait_for(d, "return window.LA_STATE.frame >= 3")  # playing advances frames
-        label = d.find_element("id", "frame-label").text
-        assert label.startswith("frame ")
+        wait_for(d, "return window.LA_STATE && window.LA_STATE.ready && window.LA_STATE.shown >= 0")
+        assert d.execute_script("return window.LA_STATE.clip.fps") == 20.0
+        wait_for(d, "return window.LA_STATE.shown >= 3")  # playing advances frames
+        assert d.find_element("id", "frame-label").text.startswith("frame ")
         # pause, then scrub with the slider
         d.find_element("id", "play").click()
         assert d.execute_script("return window.LA_STATE.playing") is False
@@ -337,28 +567,297 @@ def test_viewer_plays_scrubs_and_toggles(browser):
             "const s = document.getElementById('slider'); s.value = '17';"
             "s.dispatchEvent(new Event('input'));"
         )
-        assert d.execute_script("return window.LA_STATE.frame") == 17
+        wait_for(d, "return window.LA_STATE.shown === 17")
         assert "frame 17 / 39" in d.find_element("id", "frame-label").text
-        # toggles redraw without errors; hiding everything leaves an empty canvas
+        # hiding every layer leaves the background alone
         for name in ("skeleton", "control", "high-res"):
             d.find_element("id", f"show-{name}").click()
-        blank = d.execute_script(
-            "const c = document.getElementById('view');"
-            "const a = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;"
-            "return a.every(v => v === 0);"
-        )
-        assert blank
+        time.sleep(0.3)
+        assert not drawn(canvas_rgb(d)).any()
         d.find_element("id", "show-skeleton").click()
-        drawn = d.execute_script(
-            "const c = document.getElementById('view');"
-            "const a = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;"
-            "return a.some(v => v !== 0);"
-        )
-        assert drawn
+        wait_for(d, "return true")
+        time.sleep(0.3)
+        assert drawn(canvas_rgb(d)).sum() > 20
         # play again: the frame moves on from 17
         d.find_element("id", "play").click()
-        wait_for(d, "return window.LA_STATE.frame !== 17")
+        wait_for(d, "return window.LA_STATE.shown !== 17")
         assert console_errors(d) == []
+
+
+def test_viewer_draws_the_texture(browser):
+    d = browser
+    b = box_mesh()
+    uv = np.ascontiguousarray((b.vertices[:, :2] + 1) / 2, dtype=np.float32)
+    textured = la.TriMesh(b.vertices, b.faces, uvs=uv, uv_faces=b.faces)
+    tex = np.zeros((8, 8, 4), np.uint8)
+    tex[..., 3] = 255
+    tex[:, :4, 0] = 230  # left half red
+    tex[:, 4:, 2] = 230  # right half blue
+    s = Session(mode="view", layers={"high-res": textured}, motion=motion(4), texture=tex)
+    with start(s) as r:
+        d.get(r.url)
+        wait_for(d, "return window.LA_STATE && window.LA_STATE.shown >= 0")
+        d.find_element("id", "play").click()
+        d.find_element("id", "show-skeleton").click()
+        time.sleep(0.3)
+        img = canvas_rgb(d)
+        red = ((img[..., 0] > 120) & (img[..., 1] < 60) & (img[..., 2] < 60)).sum()
+        blue = ((img[..., 2] > 120) & (img[..., 0] < 60) & (img[..., 1] < 60)).sum()
+        assert red > 500 and blue > 500, (red, blue)
+        d.find_element("id", "show-texture").click()
+        time.sleep(0.3)
+        assert saturated(canvas_rgb(d)) == 0  # plain grey without it
+        assert console_errors(d) == []
+
+
+def test_viewer_fallback_toggle_pan_and_zoom(browser):
+    d = browser
+    b = box_mesh()
+    fallback = np.tile(np.uint8([200, 202, 210]), (12, 1))
+    fallback[:6] = (225, 40, 40)  # as if half the faces had fallback vertices
+    s = Session(
+        mode="view", layers={"high-res": b}, motion=motion(4),
+        colorings={"high-res": {"fallback": fallback}},
+    )  # fmt: skip
+    with start(s) as r:
+        d.get(r.url)
+        wait_for(d, "return window.LA_STATE && window.LA_STATE.shown >= 0")
+        d.find_element("id", "play").click()
+        d.find_element("id", "show-skeleton").click()
+        # only the colourings the session has are offered
+        shown = d.execute_script(
+            "return ['fig-fig9', 'fig-segments', 'fig-fallback'].map("
+            "(i) => document.getElementById(i).offsetParent !== null)"
+        )
+        assert shown == [False, False, True]
+        time.sleep(0.3)
+        plain = canvas_rgb(d)
+        red = lambda im: int(((im[..., 0] > 150) & (im[..., 1] < 80) & (im[..., 2] < 80)).sum())  # noqa: E731
+        assert red(plain) == 0
+        d.find_element("id", "fig-fallback").click()
+        wait_for(d, "return window.LA_STATE.colorings['high-res'] === 'fallback'")
+        time.sleep(0.3)
+        assert red(canvas_rgb(d)) > 500
+        # the wheel zooms in: the box covers more of the canvas
+        before = drawn(canvas_rgb(d)).sum()
+        d.execute_script(
+            "document.getElementById('view').dispatchEvent("
+            "new WheelEvent('wheel', {deltaY: -300, bubbles: true, cancelable: true}))"
+        )
+        time.sleep(0.3)
+        assert drawn(canvas_rgb(d)).sum() > 1.3 * before
+        # shift-drag pans: the picture's centre of mass moves right with the drag
+        img = drawn(canvas_rgb(d))
+        x0 = np.nonzero(img)[1].mean()
+        from selenium.webdriver.common.action_chains import ActionChains
+        from selenium.webdriver.common.keys import Keys
+
+        el = d.find_element("id", "view")
+        (
+            ActionChains(d, duration=50)
+            .move_to_element(el)
+            .key_down(Keys.SHIFT)
+            .click_and_hold()
+            .move_by_offset(120, 0)
+            .release()
+            .key_up(Keys.SHIFT)
+            .perform()
+        )
+        time.sleep(0.3)
+        x1 = np.nonzero(drawn(canvas_rgb(d)))[1].mean()
+        assert x1 > x0 + 60, (x0, x1)
+        assert console_errors(d) == []
+
+
+# ------------------------------------------------------------- the demo model
+
+
+@pytest.fixture(scope="module")
+def demo_files(tmp_path_factory: Any) -> dict[str, Any]:
+    """The demo subject at a small size (20k faces) as a layered bundle, and a
+    generated 5,000-frame clip as BVH."""
+    from layeranim_rs.benchmarks.viewer import demo_model, generated_clip
+    from layeranim_rs.motion import save_motion
+    from layeranim_rs.pipeline.bundle import save_bundle
+    from layeranim_rs.pipeline.layered import to_bundle
+
+    d = tmp_path_factory.mktemp("demo")
+    model = demo_model(20_000)
+    save_bundle(to_bundle(model), d / "model.lam")
+    save_motion(generated_clip(model.skeleton, 5000), d / "clip.bvh")
+    return {
+        "dir": d,
+        "model": d / "model.lam",
+        "clip": d / "clip.bvh",
+        "faces": model.highres.n_faces,
+    }
+
+
+def test_view_command_on_a_bundle_deforms_every_layer(demo_files):
+    from layeranim_rs.cli import build_parser
+    from layeranim_rs.commands.view import build_session
+    from layeranim_rs.motion import load_motion
+    from layeranim_rs.pipeline.bundle import load_bundle
+    from layeranim_rs.pipeline.layered import from_bundle
+
+    args = build_parser().parse_args(
+        ["view", str(demo_files["model"]), "--motion", str(demo_files["clip"])]
+    )
+    s = build_session(args)
+    p = s.player
+    assert p is not None and p.n_frames == 5000 and round(p.fps) == 120
+    assert [m.name for m in p.moving] == ["control", "high-res"]
+    assert set(s.colorings) == {"high-res", "control"}
+    assert set(s.colorings["high-res"]) == {"fig9", "fallback"}
+    # the streamed frame is the layered model's own deformation of that frame
+    model = from_bundle(load_bundle(demo_files["model"]), "m")
+    motion = load_motion(demo_files["clip"])
+    buf, _n = p.chunk(4321, 1)
+    p.release()
+    (_f, control, highres) = next(model.animate(motion, range(4321, 4322)))
+    j3, c3 = 3 * p.n_joints, 3 * model.control.n_vertices
+    np.testing.assert_array_equal(buf[j3 : j3 + c3], control.reshape(-1))
+    np.testing.assert_array_equal(buf[j3 + c3 :], highres.reshape(-1))
+    joints = model.skeleton.fk(motion.pose(4321))[0]
+    np.testing.assert_allclose(buf[:j3].reshape(-1, 3), joints, atol=1e-5)
+
+
+def test_view_command_refuses_bad_motions_in_one_line(demo_files, tmp_path):
+    import subprocess
+    import sys
+
+    (tmp_path / "deep.json").write_text("[" * 100_000)
+    (tmp_path / "pos.json").write_text(json.dumps(motion(3)))
+    (tmp_path / "cut.json").write_text('{"fps": 30, "frames": [[[0, 0')
+    for name, says in (
+        ("deep.json", "nested too deeply"),
+        ("pos.json", "joint positions alone cannot drive a layered model"),
+        ("cut.json", "cut.json:1:"),
+    ):
+        r = subprocess.run(
+            [sys.executable, "-m", "layeranim_rs", "view", str(demo_files["model"]),
+             "--motion", str(tmp_path / name), "--no-browser"],
+            capture_output=True, text=True, timeout=60,
+        )  # fmt: skip
+        assert r.returncode == 1 and r.stderr.count("\n") == 1, r.stderr
+        assert says in r.stderr and "Traceback" not in r.stderr
+
+
+def test_a_clip_on_a_still_mesh_moves_the_skeleton_only():
+    from layeranim_rs.benchmarks.viewer import generated_clip
+    from layeranim_rs.web.player import from_motion
+
+    sk = la.Skeleton(["a", "b", "c"], [-1, 0, 1], np.array([[0, 0, 0], [0, 1.0, 0], [0, 1, 0]]))
+    mo = generated_clip(sk, 50)
+    p = from_motion(mo)
+    buf, _n = p.chunk(3, 4, step=10)  # frames 3, 13, 23, 33
+    p.release()
+    np.testing.assert_allclose(buf.reshape(4, 3, 3), mo.joint_positions()[3:34:10], atol=1e-5)
+    s = Session(mode="view", layers={"high-res": box_mesh()}, player=p)
+    assert s.scene()["layers"][0]["animated"] is False
+
+
+def rss(pid: int) -> int:
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) * 1024
+    raise AssertionError("no VmRSS")
+
+
+def test_viewer_plays_the_demo_model(browser, demo_files):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import threading
+
+    from selenium.webdriver.common.action_chains import ActionChains
+
+    shots = demo_files["dir"]
+    d = browser
+    p = subprocess.Popen(
+        [sys.executable, "-m", "layeranim_rs", "view", str(demo_files["model"]),
+         "--motion", str(demo_files["clip"]), "--no-browser"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        env=dict(os.environ, PYTHONUNBUFFERED="1"),
+    )  # fmt: skip
+    try:
+        assert p.stdout is not None
+        lines = [p.stdout.readline() for _ in range(3)]
+        url = lines[0].split("open ", 1)[1].strip()
+        assert "5,000 frames at 120 fps" in lines[1], lines
+        d.get(url)
+        # mesh pixels, not only the skeleton, within 2 s of opening (page clock)
+        wait_for(d, "return window.LA_STATE && window.LA_STATE.firstMeshAt !== null", 10)
+        first = d.execute_script("return window.LA_STATE.firstMeshAt")
+        img = canvas_rgb(d)
+        assert grey_mesh(img) > 3000, grey_mesh(img)
+        assert first < 2000, f"first mesh frame drawn {first:.0f} ms after opening"
+        scene = d.execute_script("return window.LA_STATE.scene")
+        bound = scene["clip"]["server_frame_memory"]
+        assert scene["clip"]["frames"] == 5000
+        assert d.find_element("id", "status").text.startswith("5000 frames at 120 fps")
+        # playback: frames advance, while the server's memory stays within the bound
+        base = rss(p.pid)
+        peak = [base]
+        stop = threading.Event()
+
+        def sample() -> None:
+            while not stop.wait(0.02):
+                peak[0] = max(peak[0], rss(p.pid))
+
+        t = threading.Thread(target=sample, daemon=True)
+        t.start()
+        seen = set()
+        t0, f0 = time.monotonic(), d.execute_script("return window.LA_STATE.frame")
+        while time.monotonic() < t0 + 4:
+            seen.add(d.execute_script("return window.LA_STATE.shown"))
+            time.sleep(0.1)
+        f1, dt = d.execute_script("return window.LA_STATE.frame"), time.monotonic() - t0
+        stop.set()
+        t.join()
+        # new frames are drawn, and the playhead keeps the clip's time (120 fps):
+        # when drawing is slow (software WebGL on a busy machine) frames are skipped
+        assert len(seen) >= 4, sorted(seen)
+        assert f1 - f0 > 0.5 * 120 * dt, (f0, f1, dt)
+        assert peak[0] - base <= bound, (peak[0] - base, bound)
+        d.save_screenshot(str(shots / "playing.png"))
+        # orbiting changes the picture
+        d.find_element("id", "play").click()
+        time.sleep(0.5)
+        before = canvas_rgb(d)
+        el = d.find_element("id", "view")
+        ActionChains(d, duration=50).move_to_element(el).click_and_hold().move_by_offset(
+            160, 40
+        ).release().perform()
+        time.sleep(0.5)
+        after = canvas_rgb(d)
+        changed = (np.abs(after - before).max(axis=-1) > 30).mean()
+        assert changed > 0.01, changed
+        d.save_screenshot(str(shots / "orbited.png"))
+        # fig. 9 colours the high-res mesh by control triangle
+        grey_before, sat_before = grey_mesh(after), saturated(after)
+        d.find_element("id", "fig-fig9").click()
+        wait_for(d, "return window.LA_STATE.colorings['high-res'] === 'fig9'")
+        time.sleep(0.5)
+        fig9 = canvas_rgb(d)
+        assert saturated(fig9) > sat_before + 3000, (saturated(fig9), sat_before)
+        assert grey_mesh(fig9) < grey_before / 3
+        d.save_screenshot(str(shots / "fig9.png"))
+        d.find_element("id", "fig-segments").click()
+        wait_for(d, "return window.LA_STATE.colorings.control === 'segments'")
+        d.find_element("id", "show-high-res").click()
+        time.sleep(0.5)
+        d.save_screenshot(str(shots / "segments.png"))
+        assert console_errors(d) == []
+        d.get("about:blank")  # close the page: its connections go away
+        time.sleep(0.5)
+    finally:
+        p.send_signal(signal.SIGINT)
+        out, err = p.communicate(timeout=30)
+    assert p.returncode == 0 and "stopped" in out
+    assert err == "", err  # a clean terminal: no tracebacks from closed connections
+    print(f"screenshots in {shots}; first mesh frame at {first:.0f} ms")
 
 
 # ------------------------------------------------------------- the commands
@@ -455,8 +954,9 @@ def test_view_command_serves_the_motion(tmp_path):
     ):
         assert url.endswith("/view.html")
         base = url.rsplit("/", 1)[0]
-        m = json.loads(_get(base + "/api/motion")[1])
-        assert m["fps"] == 20.0 and len(m["frames"]) == 5
+        clip = json.loads(_get(base + "/api/scene")[1])["clip"]
+        assert clip["fps"] == 20.0 and clip["frames"] == 5
+        assert len(_get(base + "/api/frames?from=0&count=5")[1]) == 5 * 4 * 3 * 4
 
 
 # ------------------------------------------------------------- the project's skeleton
