@@ -202,19 +202,26 @@ def test_parse_frames():
 
 @pytest.mark.slow
 def test_view_of_a_bundle_moves_both_layers_with_the_motion(demo_out):
-    import argparse
-
     from layeranim_rs.commands.view import _bundle_session
     from layeranim_rs.pipeline.demo import WALK, bundled
 
-    args = argparse.Namespace(
-        mesh=str(demo_out / "model.lam"), motion=str(bundled(WALK)), scale="cmu", size="160x120"
-    )
-    s = _bundle_session(args)
-    assert set(s.animate) == {"control", "high-res"}
+    clip = la.load_motion(bundled(WALK), scale="cmu")
+    s = _bundle_session(str(demo_out / "model.lam"), clip, (160, 120))
+    layout = s.player.layout()
+    assert {m["name"] for m in layout["moving"]} == {"control", "high-res"}
     model = from_bundle(load_bundle(demo_out / "model.lam"), "model.lam")
-    motion = model.prepare_motion(la.load_motion(bundled(WALK), scale="cmu"))
+    motion = model.prepare_motion(clip)
+    rec, n = s.player.chunk(40, 1)
+    s.player.release()
+    assert n == 1
+    o = 3 * layout["joints"]
+    got = {}
+    for m in layout["moving"]:
+        got[m["name"]] = rec[o : o + 3 * m["vertices"]].reshape(-1, 3)
+        o += 3 * m["vertices"]
     for _f, c, h in model.animate(motion, range(40, 41)):
-        np.testing.assert_array_equal(s.animate["control"](40), c)
-        np.testing.assert_array_equal(s.animate["high-res"](40), h)
-    assert s.image("high-res", "front", 0) != s.image("high-res", "front", 40)
+        np.testing.assert_array_equal(got["control"], c)
+        np.testing.assert_array_equal(got["high-res"], h)
+    rec0, _ = s.player.chunk(0, 1)
+    s.player.release()
+    assert not np.array_equal(rec0, rec)
