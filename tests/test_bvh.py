@@ -98,7 +98,11 @@ def test_export_import_round_trip(shared_data: Path, tmp_path: Path) -> None:
         out = tmp_path / f.name
         save_motion(m, out)
         m2 = load_motion(out)
-        assert m2.skeleton == m.skeleton, f.name
+        # the root's OFFSET is written as zero (its channels hold where it is)
+        assert m2.skeleton.names == m.skeleton.names, f.name
+        assert m2.skeleton.parents == m.skeleton.parents
+        off, off2 = m.skeleton.rest_offsets, m2.skeleton.rest_offsets
+        assert np.array_equal(off2[1:], off[1:]) and not off2[0].any()
         assert m2.channels == m.channels
         d = np.abs(np.einsum("fjk,fjk->fj", m.local_rotations, m2.local_rotations))
         assert np.all(d > 1 - 1e-12), f.name

@@ -1,21 +1,28 @@
-"""Retargeting a clip onto another skeleton by joint names (SPEC §8).
+"""Retargeting a clip onto another skeleton (SPEC §8).
 
-Joint names are matched through canonical body parts (``hips``, ``left_upper_leg``…)
-with built-in namings for CMU, Bandai-Namco, MakeHuman, Mixamo / common glTF, VRM and
-Rigify; or give an explicit map ``{target joint: source joint}`` (a dict or a JSON
-file). The rotation transfer (rest-pose differences handled by aligning rest bone
-directions) runs in the Rust core; root motion is scaled by the ratio of leg lengths.
+Joints are matched by meaning: :func:`layeranim_rs.humanoid.humanoid_map` finds the
+VRM humanoid bones (hips, spine, head, the limbs) of both skeletons from hierarchy and
+geometry, names only checked against it, so any naming (or none) maps. A clip whose
+skeleton lacks a required bone is refused, naming the bones. Or give a joint map (a
+dict or a JSON file, see :func:`load_map`). Skeletons that are not humanoid (the
+quadruped and chain library models) are matched by shared joint names through the
+built-in namings below. The rotation transfer (rest-pose differences handled by
+aligning rest bone directions) runs in the Rust core; root motion is scaled by the
+ratio of leg lengths.
 """
 
 from __future__ import annotations
 
 import os
 import re
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
+from layeranim_rs import humanoid
 from layeranim_rs._core import FormatError, Skeleton, retarget_clip
+from layeranim_rs.humanoid import MappingError
 from layeranim_rs.io.jsonutil import fail, load_json
 from layeranim_rs.motion import Motion
 
@@ -189,9 +196,10 @@ def canonical_joints(skeleton: Skeleton) -> tuple[str | None, dict[str, int]]:
     return best, found
 
 
-def auto_map(source: Skeleton, target: Skeleton) -> dict[str, str]:
-    """{target joint: source joint} through the canonical parts both skeletons have,
-    plus every other joint whose (normalised) name both skeletons share."""
+def name_map(source: Skeleton, target: Skeleton) -> dict[str, str]:
+    """{target joint: source joint} through the built-in namings' parts both skeletons
+    have, plus every other joint whose (normalised) name both share (for skeletons
+    that are not humanoid: the quadruped and chain library models)."""
     _, s = canonical_joints(source)
     _, t = canonical_joints(target)
     m = {target.names[t[p]]: source.names[s[p]] for p in PARTS if p in s and p in t}
@@ -205,14 +213,113 @@ def auto_map(source: Skeleton, target: Skeleton) -> dict[str, str]:
     return m
 
 
-def load_map(path: str | os.PathLike[str], source: Skeleton, target: Skeleton) -> dict[str, str]:
-    """Read a JSON joint map ``{target joint: source joint}``; unknown joints are
-    errors naming the line and token."""
+MAP_HELP = (
+    "give a map with --map FILE: JSON {canonical bone: joint of the clip} "
+    '(e.g. {"leftHand": "LWrist"}, canonical = VRM humanoid names, see '
+    "`layeranim motion map CLIP`) or {target joint: source joint}"
+)
+
+
+def _refuse(what: str, skeleton: Skeleton, idx: dict[str, int], problems: list[str]) -> None:
+    miss = humanoid.missing(idx)
+    why = f" ({'; '.join(problems)})" if problems else ""
+    raise MappingError(
+        f"{what} ({len(skeleton)} joints) has no joint for the required humanoid "
+        f"bone{'s' if len(miss) > 1 else ''} {', '.join(miss)}{why}; {MAP_HELP}"
+    )
+
+
+def auto_map(source: Skeleton | Motion, target: Skeleton) -> dict[str, str]:
+    """{target joint: source joint}: the humanoid bones of both (found by
+    :func:`layeranim_rs.humanoid.humanoid_map`), plus joints outside them (fingers…)
+    that share a name and whose parents are mapped onto each other. When the target
+    is not a humanoid figure, by shared names (:func:`name_map`). Raises
+    :class:`~layeranim_rs.humanoid.MappingError` naming the required bones the
+    source lacks when the target is humanoid."""
+    src_sk = source.skeleton if isinstance(source, Motion) else source
+    tsk, tidx, _ = humanoid.resolve(target)
+    if humanoid.missing(tidx):
+        return name_map(src_sk, target)
+    _, sidx, problems = humanoid.resolve(source)
+    if humanoid.missing(sidx):
+        _refuse("the clip's skeleton", src_sk, sidx, problems)
+    return _bone_pairs(src_sk, sidx, target, tidx)
+
+
+def _bone_pairs(
+    source: Skeleton, sidx: dict[str, int], target: Skeleton, tidx: dict[str, int]
+) -> dict[str, str]:
+    m = {target.names[tidx[b]]: source.names[sidx[b]] for b in humanoid.BONES if b in sidx and b in tidx}
+    used = set(m.values())
+    by_name = {normalise(n): i for i, n in enumerate(source.names)}
+    for t in target.order():
+        n = target.names[t]
+        k = by_name.get(normalise(n))
+        tp = target.parents[t]
+        if n in m or k is None or source.names[k] in used or tp < 0:
+            continue
+        sp = source.parents[k]
+        if sp >= 0 and m.get(target.names[tp]) == source.names[sp]:
+            m[n] = source.names[k]
+            used.add(source.names[k])
+    return m
+
+
+def load_map(
+    path: str | os.PathLike[str], source: Skeleton | Motion, target: Skeleton
+) -> dict[str, str]:
+    """Read a JSON joint map. Either canonical bones → joints (keys are VRM humanoid
+    bone names such as ``"leftUpperLeg"``; values are joints of the clip, or of the
+    target when they all are target joints; the other skeleton's bones are found
+    automatically), or joint → joint pairs ``{target joint: source joint}``
+    (``{source joint: target joint}`` is recognised when only that reading names
+    existing joints). Unknown joints are errors naming the line and token."""
     p = Path(path)
     obj, text = load_json(p)
-    if not isinstance(obj, dict):
-        raise fail(p, text, "{", "a joint map must be a JSON object {target: source}")
-    return check_map(obj, source, target, p, text)
+    if not isinstance(obj, dict) or not all(isinstance(v, str) for v in obj.values()):
+        raise fail(p, text, "{", "a joint map must be a JSON object of joint names")
+    return resolve_map(obj, source, target, p, text)
+
+
+def resolve_map(
+    m: dict[str, str],
+    source: Skeleton | Motion,
+    target: Skeleton,
+    path: Path | None = None,
+    text: str = "",
+) -> dict[str, str]:
+    """A user's map (see :func:`load_map`) as {target joint: source joint}."""
+    src = source.skeleton if isinstance(source, Motion) else source
+    canon = {b.lower(): b for b in humanoid.BONES}
+    sn, tn = set(src.names), set(target.names)
+    if m and all(k.lower() in canon and k not in sn | tn for k in m):
+        on_target = all(v in tn for v in m.values()) and not all(v in sn for v in m.values())
+        sk = target if on_target else src
+        names = set(sk.names)
+        for v in m.values():
+            if v not in names:
+                msg = f"unknown joint {v!r} of the {'target' if on_target else 'clip'} in the map"
+                if path is not None:
+                    raise fail(path, text, v, msg)
+                raise FormatError(msg)
+        given = {canon[k.lower()]: sk.index(v) for k, v in m.items()}
+        if on_target:
+            _, sidx, problems = humanoid.resolve(source)
+            tidx = {**humanoid.resolve(target)[1], **given}
+        else:
+            sidx = {**humanoid.resolve(source)[1], **given}
+            problems = []
+            tidx = humanoid.resolve(target)[1]
+        if humanoid.missing(sidx):
+            _refuse("the clip's skeleton", src, sidx, problems)
+        if humanoid.missing(tidx):
+            _refuse("the target skeleton", target, tidx, [])
+        return _bone_pairs(src, sidx, target, tidx)
+    forward = all(k in tn for k in m) and all(v in sn for v in m.values())
+    backward = all(k in sn for k in m) and all(v in tn for v in m.values())
+    if backward and not forward:
+        m = {v: k for k, v in m.items()}
+    return check_map(m, src, target, path, text)
 
 
 def check_map(
@@ -234,17 +341,55 @@ def check_map(
     return dict(m)
 
 
-def leg_length(skeleton: Skeleton) -> float | None:
+def _bones(obj: Skeleton | Motion) -> dict[str, int]:
+    """Humanoid bones (index) of a skeleton or clip; the built-in namings' legs and
+    feet when it is not humanoid."""
+    idx = humanoid.resolve(obj)[1]
+    if not humanoid.missing(idx):
+        return idx
+    sk = obj.skeleton if isinstance(obj, Motion) else obj
+    _, parts = canonical_joints(sk)
+    out = {}
+    for side in ("left", "right"):
+        for old, new in (("upper_leg", "UpperLeg"), ("lower_leg", "LowerLeg"), ("foot", "Foot")):
+            if f"{side}_{old}" in parts:
+                out[f"{side}{new}"] = parts[f"{side}_{old}"]
+        if f"{side}_toe" in parts:
+            out[f"{side}Toes"] = parts[f"{side}_toe"]
+    return out
+
+
+def leg_length(skeleton: Skeleton | Motion) -> float | None:
     """Mean over sides of upper-leg → lower-leg → foot bone lengths (None if unknown)."""
-    _, parts = canonical_joints(skeleton)
-    pos = skeleton.rest_positions()
+    parts = _bones(skeleton)
+    sk = skeleton.skeleton if isinstance(skeleton, Motion) else skeleton
+    pos = sk.rest_positions()
     out = []
     for side in ("left", "right"):
-        keys = [f"{side}_upper_leg", f"{side}_lower_leg", f"{side}_foot"]
+        keys = [f"{side}UpperLeg", f"{side}LowerLeg", f"{side}Foot"]
         if all(k in parts for k in keys):
             a, b, c = (pos[parts[k]] for k in keys)
             out.append(float(np.linalg.norm(b - a) + np.linalg.norm(c - b)))
     return float(np.mean(out)) if out and np.mean(out) > 0 else None
+
+
+def reference_skeleton(motion: Motion) -> Skeleton:
+    """The clip's skeleton with a standing rest pose: as is when its rest pose is a
+    standing figure, else with the first frame's rotations (and joint translations)
+    as its rest. Rotations are transferred relative to each rig's rest, so a rest
+    that is no pose at all (Bandai-Namco files lay every bone along its local x at
+    zero rotation) would twist every limb about its bone."""
+    sk = motion.skeleton
+    if not humanoid.missing(humanoid.find_bones(sk)[0]) or motion.frames == 0:
+        return sk
+    idx, _ = humanoid.find_bones(sk, motion.joint_positions()[0])
+    if humanoid.missing(idx):
+        return sk
+    off = sk.rest_offsets.copy()
+    if motion.local_translations is not None:
+        off[1:] = motion.local_translations[0][1:]
+        off[sk.root] = sk.rest_offsets[sk.root]
+    return Skeleton(sk.names, sk.parents, off, motion.local_rotations[0])
 
 
 def retarget(
@@ -254,30 +399,33 @@ def retarget(
     root_scale: float | None = None,
     keep_ground: bool = True,
 ) -> Motion:
-    """Retarget ``motion`` onto ``target``. ``joint_map``: {target: source} names, a JSON
-    file of that, or None for the built-in namings. ``root_scale`` defaults to the
+    """Retarget ``motion`` onto ``target``. ``joint_map``: None (the humanoid bones of
+    both, :func:`auto_map`; refused with the missing bones named when the clip lacks
+    one), a dict or a JSON file (see :func:`load_map`). ``root_scale`` defaults to the
     ratio of leg lengths target/source (else of skeleton sizes). With ``keep_ground``
     the root height is shifted by one constant so that the target's lowest foot
     height over the clip is the source's times ``root_scale`` (the skeletons' hips sit
-    at different heights above their hip joints; +Y up)."""
+    at different heights above their hip joints; +Y up). A layered model then puts
+    its mesh on its floor where the source's feet are planted
+    (:func:`settle_on_floor`)."""
     src = motion.skeleton
     if joint_map is None:
-        m = auto_map(src, target)
+        m = auto_map(motion, target)
         if not m:
-            raise FormatError(
-                "no joint names in common through the built-in namings "
-                f"({', '.join(NAMINGS)}); give a joint map"
+            raise MappingError(
+                "the target is not a humanoid figure and shares no joint names with the "
+                f"clip through the built-in namings ({', '.join(NAMINGS)}); {MAP_HELP}"
             )
     elif isinstance(joint_map, dict):
-        m = check_map(joint_map, src, target)
+        m = resolve_map(joint_map, motion, target)
     else:
-        m = load_map(joint_map, src, target)
+        m = load_map(joint_map, motion, target)
     if root_scale is None:
-        ls, lt = leg_length(src), leg_length(target)
+        ls, lt = leg_length(motion), leg_length(target)
         root_scale = lt / ls if ls and lt else target.size() / max(src.size(), 1e-300)
     pairs = [(target.index(t), src.index(s)) for t, s in m.items()]
     rot, rt = retarget_clip(
-        src,
+        reference_skeleton(motion),
         motion.local_rotations,
         motion.root_translations,
         motion.local_translations,
@@ -287,7 +435,9 @@ def retarget(
     )
     out = Motion(target, rot, rt, motion.frame_time, source=motion.source)
     if keep_ground:
-        fs, ft = _lowest_feet(motion), _lowest_feet(out)
+        # toes when both have them, else ankles: the same joint on both sides
+        toes = all(f"{s}Toes" in _bones(x) for x in (motion, target) for s in ("left", "right"))
+        fs, ft = _lowest_feet(motion, toes), _lowest_feet(out, toes)
         if fs is not None and ft is not None:
             rt = rt.copy()
             rt[:, 1] += root_scale * fs - ft
@@ -295,33 +445,103 @@ def retarget(
     return out
 
 
-def _foot_joints(skeleton: Skeleton) -> list[int]:
-    _, parts = canonical_joints(skeleton)
+def _foot_joints(obj: Skeleton | Motion, toes: bool = True) -> list[int]:
+    parts = _bones(obj)
     out = []
     for side in ("left", "right"):
-        k = parts.get(f"{side}_toe", parts.get(f"{side}_foot"))
+        k = parts.get(f"{side}Toes") if toes else None
+        k = k if k is not None else parts.get(f"{side}Foot")
         if k is not None:
             out.append(k)
     return out
 
 
-def _lowest_feet(motion: Motion) -> float | None:
-    feet = _foot_joints(motion.skeleton)
+def contacts(
+    motion: Motion, height: float = 0.04, speed: float = 0.6, toes: bool = True
+) -> np.ndarray:
+    """Frames × feet (left, right) booleans: the foot is planted — its lowest joint
+    (toes, else ankle) within ``height`` × leg length of that foot's lowest height
+    in the clip and moving slower than ``speed`` × leg length per second."""
+    feet = _foot_joints(motion, toes)
+    if not feet or motion.frames == 0:
+        return np.zeros((motion.frames, 0), bool)
+    leg = leg_length(motion) or motion.skeleton.size()
+    p = motion.joint_positions()[:, feet]
+    h = p[..., 1]
+    low = np.percentile(h, 2, axis=0)
+    v = np.zeros_like(h)
+    if motion.frames > 1:
+        d = np.linalg.norm(np.diff(p, axis=0), axis=2) / motion.frame_time
+        v[1:] = d
+        v[0] = d[0]
+    return (h <= low + height * leg) & (v <= speed * leg)
+
+
+def _lowest_feet(motion: Motion, toes: bool) -> float | None:
+    feet = _foot_joints(motion, toes)
     if not feet or motion.frames == 0:
         return None
     return float(motion.joint_positions()[:, feet, 1].min())
+
+
+def settle_on_floor(
+    motion: Motion,
+    planted: np.ndarray,
+    lowest: Callable[[Motion], np.ndarray],
+    floor: float,
+) -> tuple[Motion, dict[str, float]]:
+    """``motion`` with its root height corrected frame by frame so the lowest point of
+    the character (``lowest(motion)``: per frame, e.g. of the deformed mesh) is on
+    ``floor`` in the ``planted`` frames (where the source's feet are on its floor, see
+    :func:`contacts`), the correction interpolated between planted frames and never
+    letting the character below the floor elsewhere. A root translation moves every
+    point alike, so one pass is exact. Returns the motion and a report: the lowest
+    point above the floor in planted frames (median, min) and over all frames (min),
+    the correction's range and the feet's sliding speed while planted."""
+    low = np.asarray(lowest(motion), dtype=np.float64)
+    frames = np.arange(motion.frames)
+    if planted.any():
+        corr = np.interp(frames, frames[planted], floor - low[planted])
+    else:
+        corr = np.full(motion.frames, floor - float(low.min(initial=floor)))
+    corr = np.maximum(corr, floor - low)
+    rt = motion.root_translations.copy()
+    rt[:, 1] += corr
+    out = Motion(
+        motion.skeleton,
+        motion.local_rotations,
+        rt,
+        motion.frame_time,
+        motion.local_translations,
+        source=motion.source,
+    )
+    after = low + corr - floor
+    fr = foot_report(out)
+    some = bool(planted.any())
+    rep = {
+        "planted_frames": float(planted.sum()),
+        "lowest_planted_median": float(np.median(after[planted])) if some else float("nan"),
+        "lowest_planted_min": float(after[planted].min()) if some else float("nan"),
+        "lowest_min": float(after.min(initial=np.inf)),
+        "correction_min": float(corr.min(initial=np.inf)),
+        "correction_max": float(corr.max(initial=-np.inf)),
+        "foot_slide": float(
+            np.mean([fr.get(f"{s}_sliding_speed", 0.0) for s in ("left", "right")])
+        ),
+    }
+    return out, rep
 
 
 def foot_report(motion: Motion, contact: float = 0.05) -> dict[str, float]:
     """Foot facts of a clip: per foot the lowest height (y, up) and the mean horizontal
     speed while in contact (height within ``contact`` × leg length of its lowest) — the
     foot sliding. Lengths in the clip's units, speeds per second."""
-    _, parts = canonical_joints(motion.skeleton)
+    parts = _bones(motion)
     pos = motion.joint_positions()
-    leg = leg_length(motion.skeleton) or motion.skeleton.size()
+    leg = leg_length(motion) or motion.skeleton.size()
     out: dict[str, float] = {}
     for side in ("left", "right"):
-        k = parts.get(f"{side}_toe", parts.get(f"{side}_foot"))
+        k = parts.get(f"{side}Toes", parts.get(f"{side}Foot"))
         if k is None:
             continue
         p = pos[:, k]

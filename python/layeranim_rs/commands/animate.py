@@ -39,6 +39,12 @@ def register(sub: Any) -> None:
         action="store_true",
         help="export the control model instead of the high-res mesh",
     )
+    p.add_argument(
+        "--map",
+        metavar="JSON",
+        help="joint map for retargeting: {canonical bone: clip joint} (VRM names, see "
+        "`layeranim motion map`) or {model joint: clip joint}; default: found automatically",
+    )
     p.set_defaults(run=run)
 
 
@@ -51,7 +57,9 @@ def run(args: argparse.Namespace) -> int:
     from layeranim_rs.pipeline.layered import from_bundle
 
     model = from_bundle(load_bundle(args.bundle), args.bundle)
-    motion = model.prepare_motion(load_motion(args.motion, scale=resolve_scale(args.scale)))
+    motion = model.prepare_motion(
+        load_motion(args.motion, scale=resolve_scale(args.scale)), args.map
+    )
     if args.fps:
         motion = motion.resample(args.fps)
     frames = parse_frames(args.frames, motion.frames)

@@ -1,4 +1,5 @@
-"""``layeranim motion info FILE`` and ``layeranim motion retarget CLIP --to SKELETON -o OUT``."""
+"""``layeranim motion info FILE``, ``layeranim motion retarget CLIP --to SKELETON -o OUT``
+and ``layeranim motion map SOURCE [TARGET]``."""
 
 from __future__ import annotations
 
@@ -26,7 +27,12 @@ def register(sub: Any) -> None:
     r.add_argument("clip", metavar="CLIP")
     r.add_argument("--to", required=True, metavar="SKELETON", help="target skeleton file")
     r.add_argument("-o", "--output", required=True, metavar="OUT", help=".bvh or .json")
-    r.add_argument("--map", metavar="JSON", help="joint map {target joint: source joint}")
+    r.add_argument(
+        "--map",
+        metavar="JSON",
+        help="joint map: {canonical bone: clip joint} (VRM humanoid names such as "
+        '"leftUpperLeg"; the rest found automatically) or {target joint: source joint}',
+    )
     r.add_argument("--root-scale", type=float, help="default: ratio of leg lengths")
     r.add_argument("--scale", default="1", help="length scale of the clip on reading")
     r.add_argument("--target-scale", default="1", help="length scale of the target")
@@ -35,7 +41,84 @@ def register(sub: Any) -> None:
     c.add_argument("out", metavar="OUT")
     c.add_argument("--fps", type=float, help="resample to this frame rate (slerp)")
     c.add_argument("--scale", default="1", help="length scale on reading")
+    mp = s.add_parser(
+        "map",
+        help="the humanoid bones (VRM names) of a motion, skeleton or bundle file",
+        description=(
+            "Print which joint is each humanoid bone (hips, spine, head, the limbs…), found "
+            "from hierarchy and geometry with names only as a check. With TARGET, the two "
+            "side by side: what `animate`/`motion retarget` would drive. Required bones "
+            "not found are listed; such a clip is refused until a --map gives them."
+        ),
+    )
+    mp.add_argument("source", metavar="SOURCE", help="a .bvh/.json clip, skeleton file or .lam")
+    mp.add_argument("target", metavar="TARGET", nargs="?", help="a second file to map onto")
+    mp.add_argument("--json", action="store_true", help="one JSON object, for machines")
     p.set_defaults(run=run)
+
+
+def _figure(path: str) -> Any:
+    """A Motion, or a Skeleton (skeleton file or the skeleton of a .lam bundle)."""
+    from pathlib import Path
+
+    p = Path(path)
+    suffix = p.suffix.lower()
+    if suffix == ".lam":
+        from layeranim_rs.io import skeleton_json
+        from layeranim_rs.pipeline.bundle import load_bundle
+
+        b = load_bundle(p)
+        if b.skeleton is None:
+            raise ValueError(f"{p}: the bundle has no skeleton")
+        return skeleton_json.from_object(b.skeleton, p, "")
+    if suffix == ".bvh":
+        return load_motion(p)
+    if suffix == ".json":
+        try:
+            return load_motion(p)
+        except Exception:  # a skeleton JSON, not a clip
+            return load_skeleton(p)
+    return load_skeleton(p)
+
+
+def _map_table(args: argparse.Namespace) -> int:
+    from layeranim_rs import humanoid
+
+    files = [args.source] + ([args.target] if args.target else [])
+    found = []
+    for f in files:
+        sk, idx, problems = humanoid.resolve(_figure(f))
+        found.append((f, sk, idx, problems))
+    if args.json:
+        print(
+            json.dumps(
+                {
+                    f: {
+                        "bones": {b: sk.names[idx[b]] for b in humanoid.BONES if b in idx},
+                        "missing": humanoid.missing(idx),
+                        "problems": problems,
+                    }
+                    for f, sk, idx, problems in found
+                }
+            )
+        )
+        return 0
+    width = [max(len(sk.names[i]) for i in idx.values()) if idx else 1 for _, sk, idx, _ in found]
+    head = "  ".join(f"{f:<{w}}" for (f, *_), w in zip(found, width, strict=True))
+    print(f"{'bone':<18}{head}")
+    for b in humanoid.BONES:
+        cells = []
+        for (_, sk, idx, _), w in zip(found, width, strict=True):
+            cells.append(f"{sk.names[idx[b]] if b in idx else '-':<{w}}")
+        req = "*" if b in humanoid.REQUIRED else " "
+        print(f"{req}{b:<17}" + "  ".join(cells).rstrip())
+    print("(* required)")
+    for f, _, idx, problems in found:
+        miss = humanoid.missing(idx)
+        if miss:
+            why = f" ({'; '.join(problems)})" if problems else ""
+            print(f"{f}: missing required bones: {', '.join(miss)}{why}")
+    return 0
 
 
 def summary(path: str, scale: float = 1.0) -> dict[str, Any]:
@@ -58,6 +141,8 @@ def summary(path: str, scale: float = 1.0) -> dict[str, Any]:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.motion_command == "map":
+        return _map_table(args)
     if args.motion_command == "info":
         s = summary(args.file, resolve_scale(args.scale))
         if args.json:

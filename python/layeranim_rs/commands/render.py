@@ -73,6 +73,12 @@ def register(sub: Any) -> None:
     )
     p.add_argument("--supersample", type=int, default=2, help="anti-aliasing samples per axis")
     p.add_argument("--background", default=None, help="background colour #rrggbb[aa]")
+    p.add_argument(
+        "--map",
+        metavar="JSON",
+        help="joint map for retargeting onto a .lam model: {canonical bone: clip joint} "
+        "(VRM names, see `layeranim motion map`) or {model joint: clip joint}",
+    )
     p.set_defaults(run=run)
 
 
@@ -184,7 +190,9 @@ def run(args: argparse.Namespace) -> int:
         from layeranim_rs.pipeline.layered import from_bundle
 
         model = from_bundle(load_bundle(args.mesh), args.mesh)
-        clip = model.prepare_motion(load_motion(args.motion, scale=resolve_scale(args.scale)))
+        clip = model.prepare_motion(
+            load_motion(args.motion, scale=resolve_scale(args.scale)), args.map
+        )
         frames = parse_frames(args.frames or "::1", clip.frames)
         if len(frames) > 400:
             raise ValueError(f"{len(frames)} frames is too many for one sheet; use a STEP")

@@ -36,6 +36,12 @@ def register(sub: Any) -> None:
     p.add_argument("--port", type=int, default=0, help="port (default: a free one)")
     p.add_argument("--size", default="640x480", help="WIDTHxHEIGHT of the view")
     p.add_argument("--no-browser", action="store_true", help="print the URL only")
+    p.add_argument(
+        "--map",
+        metavar="JSON",
+        help="joint map for retargeting onto a .lam model: {canonical bone: clip joint} "
+        "(VRM names, see `layeranim motion map`) or {model joint: clip joint}",
+    )
     p.set_defaults(run=run)
 
 
@@ -76,7 +82,9 @@ def _bundle_session(args: argparse.Namespace) -> Any:
     from layeranim_rs.web.server import Session
 
     model = from_bundle(load_bundle(args.mesh), args.mesh)
-    motion = model.prepare_motion(load_motion(args.motion, scale=resolve_scale(args.scale)))
+    motion = model.prepare_motion(
+        load_motion(args.motion, scale=resolve_scale(args.scale)), args.map
+    )
     deformer = model.control_deformer()
 
     def control(f: int) -> np.ndarray:

@@ -358,17 +358,28 @@ def write(
     channels: list[list[str]] | None = None,
     end_sites: list[bool] | None = None,
     scale: float = 1.0,
+    root_offset: bool = False,
 ) -> None:
     """Write a BVH file atomically. ``channels`` per joint (default: the root
     ``Xposition Yposition Zposition Zrotation Yrotation Xrotation``, other joints
     ``Zrotation Yrotation Xrotation``, plus position channels where
     ``local_translations`` differ from the offsets); leaf joints flagged in
     ``end_sites`` are written as ``End Site``. Numbers are written with the shortest
-    exact representation, so reading the file back gives the same values."""
+    exact representation, so reading the file back gives the same values.
+
+    The root's position channels hold its absolute position, and its ``OFFSET`` is
+    written as zero (unless ``root_offset``, for a skeleton file whose hierarchy is
+    what matters): readers differ on whether the channels replace the OFFSET (this
+    reader, Blender) or add to it (some viewers), and with a zero OFFSET every reader
+    puts the root where it is instead of lifting it by the rest hip height."""
     names = skeleton.names
     parents = skeleton.parents
     nj = len(names)
     offsets = skeleton.rest_offsets / scale
+    root_moves = channels is None or any(c.endswith("position") for c in channels[skeleton.root])
+    if not root_offset and root_moves:
+        offsets = offsets.copy()
+        offsets[skeleton.root] = 0.0
     kids: list[list[int]] = [[] for _ in range(nj)]
     for j, p in enumerate(parents):
         if p >= 0:

@@ -56,6 +56,8 @@ def save_skeleton(skeleton: Skeleton, path: str | os.PathLike[str], scale: float
 
         rot = skeleton.rest_rotations[None]
         root = skeleton.rest_offsets[skeleton.root][None]
-        bvh.write(p, skeleton, np.ascontiguousarray(rot), root, 1.0 / 30, scale=scale)
+        bvh.write(
+            p, skeleton, np.ascontiguousarray(rot), root, 1.0 / 30, scale=scale, root_offset=True
+        )
     else:
         raise ValueError(f"{p}: skeletons are written as .json or .bvh, not {suffix!r}")

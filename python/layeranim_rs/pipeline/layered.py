@@ -48,6 +48,8 @@ class LayeredModel:
     texture: Any = None  # layeranim_rs.pipeline.bundle.Texture
     units: str = "m"
     provenance: dict[str, Any] = field(default_factory=dict)
+    #: set by :meth:`prepare_motion` when it retargets: see :meth:`settle_on_floor`
+    ground_report: dict[str, float] = field(default_factory=dict)
 
     def control_deformer(self) -> Any:
         """The object whose ``deform_into(pose, out)`` moves the control model."""
@@ -59,14 +61,39 @@ class LayeredModel:
             return la.DualQuaternionSkinning.from_binding(self.skeleton_binding)
         raise ValueError(f"unknown deformer {self.deformer!r}; known: {', '.join(DEFORMERS)}")
 
-    def prepare_motion(self, motion: Any) -> Any:
-        """``motion`` on this model's skeleton: as is when the joint names agree,
-        else retargeted through the built-in joint namings."""
-        from layeranim_rs.retarget import retarget
+    def prepare_motion(self, motion: Any, joint_map: Any = None) -> Any:
+        """``motion`` on this model's skeleton: as is when the joint names agree (and
+        no ``joint_map`` is given), else retargeted (the humanoid bones of both found
+        automatically, or ``joint_map``: a dict or JSON file, see
+        :func:`layeranim_rs.retarget.load_map`). A clip that cannot drive every
+        required bone is refused with the bones named."""
+        from layeranim_rs.retarget import contacts, retarget
 
-        if list(motion.skeleton.names) == list(self.skeleton.names):
+        if joint_map is None and list(motion.skeleton.names) == list(self.skeleton.names):
             return motion
-        return retarget(motion, self.skeleton)
+        out = retarget(motion, self.skeleton, joint_map)
+        on = contacts(motion)
+        planted = on.any(axis=1) if on.size else np.zeros(motion.frames, bool)
+        out, self.ground_report = self.settle_on_floor(out, planted)
+        return out
+
+    def floor(self) -> float:
+        """Height of the floor the model stands on at rest: its lowest vertex (+Y up)."""
+        return float(self.highres.vertices[:, 1].min())
+
+    def lowest_heights(self, motion: Any) -> np.ndarray:
+        """Per frame of ``motion``, the height of the lowest high-res vertex."""
+        out = np.empty(motion.frames)
+        for f, _c, h in self.animate(motion):
+            assert h is not None
+            out[f] = float(h[:, 1].min())
+        return out
+
+    def settle_on_floor(self, motion: Any, planted: np.ndarray) -> tuple[Any, dict[str, float]]:
+        """See :func:`layeranim_rs.retarget.settle_on_floor` (this model's mesh)."""
+        from layeranim_rs.retarget import settle_on_floor
+
+        return settle_on_floor(motion, planted, self.lowest_heights, self.floor())
 
     def animate(
         self,
@@ -189,10 +216,32 @@ def to_bundle(model: LayeredModel, metadata: dict[str, Any] | None = None) -> An
     )
 
 
+#: Relative tolerance of the stored skeleton binding against the one recomputed on
+#: loading: the skeleton's rest pose is stored as offsets and rotations, and a skeleton
+#: given as world matrices (glTF) does not come back from them bit for bit, so the
+#: re-binding may differ in the last bits (≤ 1.7e-14 seen); a bundle whose parts
+#: disagree differs by far more.
+BINDING_RTOL = 1e-9
+
+
+def binding_agrees(stored: np.ndarray, recomputed: np.ndarray) -> bool:
+    """Same shape, integers equal, floats within :data:`BINDING_RTOL` × max(1, |max|)."""
+    if stored.shape != recomputed.shape:
+        return False
+    if not (np.issubdtype(stored.dtype, np.floating) or np.issubdtype(recomputed.dtype, np.floating)):
+        return bool(np.array_equal(stored, recomputed))
+    a, b = stored.astype(np.float64), recomputed.astype(np.float64)
+    if not (np.isfinite(a).all() and np.isfinite(b).all()):
+        return bool(np.array_equal(a, b))
+    scale = max(1.0, float(np.abs(b).max(initial=0.0)))
+    return bool(np.abs(a - b).max(initial=0.0) <= BINDING_RTOL * scale)
+
+
 def from_bundle(bundle: Any, path: str = "<bundle>") -> LayeredModel:
     """Rebuild the model from a loaded bundle. The surface binding is restored from
     its arrays; the skeleton binding is recomputed (it is deterministic) and checked
-    against the stored parameters, so a bundle whose parts disagree is rejected."""
+    against the stored parameters (within :data:`BINDING_RTOL`), so a bundle whose
+    parts disagree is rejected."""
     from pathlib import Path
 
     from layeranim_rs.io import skeleton_json
@@ -210,7 +259,7 @@ def from_bundle(bundle: Any, path: str = "<bundle>") -> LayeredModel:
     kb = la.SkeletonBinding.bind(bundle.control, skeleton)
     stored = bundle.skeleton_binding
     for k, v in kb.parameters().items():
-        if k not in stored or not np.array_equal(np.asarray(stored[k]), np.asarray(v)):
+        if k not in stored or not binding_agrees(np.asarray(stored[k]), np.asarray(v)):
             raise la.FormatError(
                 f"{path}: the stored skeleton binding ({k}) does not match the control model "
                 "and skeleton in the bundle"
