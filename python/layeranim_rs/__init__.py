@@ -25,6 +25,7 @@ from layeranim_rs._core import (
     two_bone_ik,
 )
 from layeranim_rs.fusion import decimate, fuse
+from layeranim_rs.humanoid import MappingError, humanoid_map
 from layeranim_rs.io import load_mesh, load_skeleton, save_mesh, save_skeleton
 from layeranim_rs.mapping import load_binding, save_binding
 from layeranim_rs.motion import Motion, load_motion, save_motion
@@ -39,6 +40,7 @@ __all__ = [
     "InvalidInputError",
     "LayeranimError",
     "LinearBlendSkinning",
+    "MappingError",
     "Motion",
     "Pose",
     "Skeleton",
@@ -49,6 +51,7 @@ __all__ = [
     "decimate",
     "euler_to_quat",
     "fuse",
+    "humanoid_map",
     "load_binding",
     "load_mesh",
     "load_motion",

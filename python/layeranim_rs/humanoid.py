@@ -233,19 +233,21 @@ def _limb_split(t: _Tree, chain: list[int], w: int, ratio: float) -> tuple[int, 
     ]
     straight = prev is None or l_last >= 1.5 * prev[2]
     if straight and interior:
-        upper = max(s_last, 1)
-        upper = _deepest_at(t, chain, upper)
-        best = min(
-            (
-                abs(np.log(max(_seg(t, chain[upper], chain[k]), 1e-300) / _seg(t, chain[k], chain[w]))
-                    - np.log(ratio)),
-                k,
-            )
-            for k in interior
-            if k > upper
-        ) if any(k > upper for k in interior) else None
+        # both bones inside the straight piece (a collar bone or hip bone in line with
+        # the limb may be in it too): the split closest to ratio : 1 that covers most
+        # of the piece (twist joints halve a bone: covering only half a limb loses)
+        start = max(s_last, 1)
+        best: tuple[float, int, int] | None = None
+        for i in range(start, w - 1):
+            for j in range(i + 1, w):
+                a, b = _seg(t, chain[i], chain[j]), _seg(t, chain[j], chain[w])
+                if a <= 0 or b <= 0:
+                    continue
+                score = abs(np.log(a / b) - np.log(ratio)) + (1 - (a + b) / l_last)
+                if best is None or score < best[0] - 1e-12:
+                    best = (score, i, j)
         if best is not None:
-            return upper, _deepest_at(t, chain, best[1])
+            return _deepest_at(t, chain, best[1]), _deepest_at(t, chain, best[2])
     if prev is not None and prev[0] >= 1:
         return _deepest_at(t, chain, prev[0]), _deepest_at(t, chain, s_last)
     return None
@@ -255,7 +257,9 @@ def _limb_end(t: _Tree, chain: list[int]) -> int:
     """Index of the ankle or wrist in ``chain`` (from the limb's start to its tip leaf):
     the first joint past half the chain's length where several branches start (toes,
     fingers), else where the short segments at the tip (end sites, toes, fingers)
-    begin: walking back while a segment is under 0.4 × the longest."""
+    begin: walking back while a segment is under 0.6 × the longest and the tip so
+    far stays under 0.9 × the longest (a hand or foot is shorter than a forearm or
+    shin)."""
     lens = [_seg(t, a, b) for a, b in zip(chain[:-1], chain[1:])]
     total = sum(lens)
     acc = 0.0
@@ -265,7 +269,9 @@ def _limb_end(t: _Tree, chain: list[int]) -> int:
             return k
     longest = max(lens) if lens else 0.0
     k = len(chain) - 1
-    while k > 1 and lens[k - 1] < 0.4 * longest:
+    tip = 0.0
+    while k > 1 and lens[k - 1] < 0.6 * longest and tip + lens[k - 1] <= 0.9 * longest:
+        tip += lens[k - 1]
         k -= 1
     return k
 
@@ -412,8 +418,12 @@ def _structure(t: _Tree) -> _Found:
     if top != spine_path[ib] and t.parents[top] == spine_path[ib]:
         neck_head = []
     if neck_head:
-        bones["head"] = neck_head[-1]
-        if len(neck_head) >= 2:
+        # the head is where the face's joints branch (jaw, eyes…), else the last joint
+        # before the head's top
+        forks = [j for j in neck_head if len(t.kids[j]) >= 2]
+        bones["head"] = forks[0] if forks else neck_head[-1]
+        k = neck_head.index(bones["head"])
+        if k >= 1:
             bones["neck"] = neck_head[0]
     elif top != spine_path[ib]:
         bones["head"] = top
@@ -460,6 +470,27 @@ def _names_check(names: list[str], t: _Tree, bones: dict[str, int]) -> dict[str,
     return out
 
 
+def _turn_to_y(up: tuple[float, float, float]) -> np.ndarray:
+    """A proper rotation taking the axis ``up`` to +Y."""
+    u = np.array(up)
+    if u[1] == 1:
+        return np.eye(3)
+    if u[1] == -1:
+        return np.diag([1.0, -1.0, -1.0])
+    # 90° about the horizontal axis u × Y
+    a = np.cross(u, [0.0, 1.0, 0.0])
+    k = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+    return np.eye(3) + k + k @ k
+
+
+#: Up axes tried in turn: +Y (BVH, glTF, MakeHuman meshes), then +Z (Blender and some
+#: exporters write Z-up), then the rest; the first under which the figure stands wins.
+_UP_TURNS = [
+    _turn_to_y(u)
+    for u in ((0, 1, 0), (0, 0, 1), (0, 0, -1), (1, 0, 0), (-1, 0, 0), (0, -1, 0))
+]
+
+
 def _positions(skeleton: Skeleton, positions: Any = None) -> np.ndarray:
     return np.asarray(
         skeleton.rest_positions() if positions is None else positions, dtype=np.float64
@@ -471,11 +502,16 @@ def find_bones(
 ) -> tuple[dict[str, int], list[str]]:
     """({canonical bone: joint index}, problems) from the hierarchy and the pose
     ``positions`` (default: the rest pose), names checked against it."""
-    t = _Tree(list(skeleton.parents), _positions(skeleton, positions))
-    found = _structure(t)
-    if not found.bones:
-        return {}, found.problems
-    return _names_check(list(skeleton.names), t, found.bones), found.problems
+    pos = _positions(skeleton, positions)
+    first: _Found | None = None
+    for turn in _UP_TURNS:
+        t = _Tree(list(skeleton.parents), pos @ turn.T)
+        found = _structure(t)
+        if found.bones:
+            return _names_check(list(skeleton.names), t, found.bones), found.problems
+        first = first or found
+    assert first is not None
+    return {}, first.problems
 
 
 def humanoid_map(skeleton: Any, positions: Any = None) -> dict[str, str]:

@@ -249,7 +249,15 @@ def auto_map(source: Skeleton | Motion, target: Skeleton) -> dict[str, str]:
 def _bone_pairs(
     source: Skeleton, sidx: dict[str, int], target: Skeleton, tidx: dict[str, int]
 ) -> dict[str, str]:
-    m = {target.names[tidx[b]]: source.names[sidx[b]] for b in humanoid.BONES if b in sidx and b in tidx}
+    pairs = {tidx[b]: sidx[b] for b in humanoid.BONES if b in sidx and b in tidx}
+    # the single leaf under a mapped joint (an end site: the head's top, a toe tip)
+    # gives that last bone its direction: mapped by structure, whatever its name
+    for t, s in list(pairs.items()):
+        tk, sk = target.children(t), source.children(s)
+        if len(tk) == 1 and len(sk) == 1 and not target.children(tk[0]):
+            if not source.children(sk[0]) and tk[0] not in pairs and sk[0] not in pairs.values():
+                pairs[tk[0]] = sk[0]
+    m = {target.names[t]: source.names[s] for t, s in pairs.items()}
     used = set(m.values())
     by_name = {normalise(n): i for i, n in enumerate(source.names)}
     for t in target.order():
