@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from layeranim_rs import humanoid
-from layeranim_rs._core import FormatError, Skeleton, retarget_clip
+from layeranim_rs._core import FormatError, Pose, Skeleton, retarget_clip, two_bone_ik
 from layeranim_rs.humanoid import MappingError
 from layeranim_rs.io.jsonutil import fail, load_json
 from layeranim_rs.motion import Motion
@@ -492,11 +492,31 @@ def _lowest_feet(motion: Motion, toes: bool) -> float | None:
     return float(motion.joint_positions()[:, feet, 1].min())
 
 
+def ankle_slide(motion: Motion, on: np.ndarray) -> float:
+    """Mean horizontal speed of the ankles over the frames (pairs) where ``on``
+    (frames × (left, right), e.g. the source's ankle :func:`contacts`) holds: the feet
+    sliding while they should stand. Lengths per second."""
+    idx = _bones(motion)
+    if on.ndim != 2 or on.shape[1] != 2 or motion.frames < 2:
+        return 0.0
+    pos = motion.joint_positions()
+    speeds = []
+    for col, side in enumerate(("left", "right")):
+        k = idx.get(f"{side}Foot")
+        if k is None:
+            continue
+        both = on[1:, col] & on[:-1, col]
+        v = np.linalg.norm(np.diff(pos[:, k][:, [0, 2]], axis=0), axis=1) / motion.frame_time
+        speeds.extend(v[both].tolist())
+    return float(np.mean(speeds)) if speeds else 0.0
+
+
 def settle_on_floor(
     motion: Motion,
     planted: np.ndarray,
     lowest: Callable[[Motion], np.ndarray],
     floor: float,
+    ankles_on: np.ndarray | None = None,
 ) -> tuple[Motion, dict[str, float]]:
     """``motion`` with its root height corrected frame by frame so the lowest point of
     the character (``lowest(motion)``: per frame, e.g. of the deformed mesh) is on
@@ -505,7 +525,7 @@ def settle_on_floor(
     letting the character below the floor elsewhere. A root translation moves every
     point alike, so one pass is exact. Returns the motion and a report: the lowest
     point above the floor in planted frames (median, min) and over all frames (min),
-    the correction's range and the feet's sliding speed while planted."""
+    the correction's range and (with ``ankles_on``) :func:`ankle_slide`."""
     low = np.asarray(lowest(motion), dtype=np.float64)
     frames = np.arange(motion.frames)
     if planted.any():
@@ -524,7 +544,6 @@ def settle_on_floor(
         source=motion.source,
     )
     after = low + corr - floor
-    fr = foot_report(out)
     some = bool(planted.any())
     rep = {
         "planted_frames": float(planted.sum()),
@@ -533,11 +552,90 @@ def settle_on_floor(
         "lowest_min": float(after.min(initial=np.inf)),
         "correction_min": float(corr.min(initial=np.inf)),
         "correction_max": float(corr.max(initial=-np.inf)),
-        "foot_slide": float(
-            np.mean([fr.get(f"{s}_sliding_speed", 0.0) for s in ("left", "right")])
-        ),
+        "foot_slide": ankle_slide(out, ankles_on) if ankles_on is not None else float("nan"),
     }
     return out, rep
+
+
+def _qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product of quaternions (x, y, z, w)."""
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return np.array(
+        [
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+            aw * bw - ax * bx - ay * by - az * bz,
+        ]
+    )
+
+
+def _qconj(a: np.ndarray) -> np.ndarray:
+    return np.array([-a[0], -a[1], -a[2], a[3]])
+
+
+def lock_feet(motion: Motion, planted: np.ndarray, blend: int = 3) -> tuple[Motion, list[str]]:
+    """Pin each ankle where it stands while its foot is planted (``planted``: frames ×
+    (left, right), the source's :func:`contacts`), with the two-bone IK of thigh and
+    shin; the pin is the ankle's mean position over the contact, and the IK fades in
+    and out over ``blend`` frames at either end so the leg does not jump. Legs whose
+    ankle, knee and hip are not parent-child-grandchild (twist joints between them)
+    are left as they are; their names are returned."""
+    sk = motion.skeleton
+    idx = humanoid.resolve(sk)[1]
+    rot = motion.local_rotations.copy()
+    skipped: list[str] = []
+    if planted.ndim != 2 or planted.shape[1] != 2:
+        return motion, ["left", "right"]
+    pos = motion.joint_positions()
+    for col, side in enumerate(("left", "right")):
+        foot, knee, hip = (idx.get(f"{side}{b}") for b in ("Foot", "LowerLeg", "UpperLeg"))
+        if foot is None or knee is None or hip is None:
+            skipped.append(side)
+            continue
+        if sk.parents[foot] != knee or sk.parents[knee] != hip:
+            skipped.append(side)
+            continue
+        on = planted[:, col]
+        f = 0
+        while f < motion.frames:
+            if not on[f]:
+                f += 1
+                continue
+            a = f
+            while f < motion.frames and on[f]:
+                f += 1
+            b = f  # contact a..b-1
+            pin = pos[a:b, foot].mean(axis=0)
+            for g in range(max(0, a - blend), min(motion.frames, b + blend)):
+                if (g < a or g >= b) and on[g]:
+                    continue  # another contact's own frames
+                w = 1.0
+                if g < a:
+                    w = (g - (a - blend) + 1) / (blend + 1)
+                elif g >= b:
+                    w = ((b + blend) - g) / (blend + 1)
+                free = pos[g, foot]
+                goal = free + w * (pin - free)
+                lt = None if motion.local_translations is None else motion.local_translations[g]
+                pose = Pose(rot[g], motion.root_translations[g], lt)
+                solved, _reached, _err = two_bone_ik(sk, pose, foot, goal)
+                r = solved.rotations
+                rot[g, hip], rot[g, knee] = r[hip], r[knee]
+                # the foot keeps its world orientation (toes stay where they were)
+                _, w_old = sk.fk(pose)
+                _, w_new = sk.fk(solved)
+                rot[g, foot] = _qmul(_qconj(w_new[knee]), w_old[foot])
+    out = Motion(
+        sk,
+        rot,
+        motion.root_translations,
+        motion.frame_time,
+        motion.local_translations,
+        source=motion.source,
+    )
+    return out, skipped
 
 
 def foot_report(motion: Motion, contact: float = 0.05) -> dict[str, float]:

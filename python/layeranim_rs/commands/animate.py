@@ -45,6 +45,11 @@ def register(sub: Any) -> None:
         help="joint map for retargeting: {canonical bone: clip joint} (VRM names, see "
         "`layeranim motion map`) or {model joint: clip joint}; default: found automatically",
     )
+    p.add_argument(
+        "--lock-feet",
+        action="store_true",
+        help="pin the ankles with two-bone IK while the clip's feet are planted",
+    )
     p.set_defaults(run=run)
 
 
@@ -58,7 +63,7 @@ def run(args: argparse.Namespace) -> int:
 
     model = from_bundle(load_bundle(args.bundle), args.bundle)
     motion = model.prepare_motion(
-        load_motion(args.motion, scale=resolve_scale(args.scale)), args.map
+        load_motion(args.motion, scale=resolve_scale(args.scale)), args.map, args.lock_feet
     )
     if args.fps:
         motion = motion.resample(args.fps)
@@ -73,4 +78,13 @@ def run(args: argparse.Namespace) -> int:
     }.get(out.suffix.lower(), "obj")
     written = export_animation(model, motion, out, fmt, frames, control_only=args.control_only)
     print(f"{len(frames)} frames → " + ", ".join(str(p) for p in written))
+    g = model.ground_report
+    if g:
+        u = model.units
+        print(
+            f"  on the floor: lowest vertex {g['lowest_planted_median']:+.4f} {u} (median), "
+            f"{g['lowest_planted_min']:+.4f} {u} (min) over {g['planted_frames']:.0f} planted "
+            f"frames, {g['lowest_min']:+.4f} {u} lowest overall; feet slide "
+            f"{g['foot_slide']:.3g} {u}/s while planted"
+        )
     return 0

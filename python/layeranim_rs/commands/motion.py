@@ -9,7 +9,7 @@ from typing import Any
 
 from layeranim_rs.io import load_skeleton
 from layeranim_rs.motion import load_motion, resolve_scale, save_motion
-from layeranim_rs.retarget import foot_report, retarget
+from layeranim_rs.retarget import contacts, foot_report, lock_feet, retarget
 
 
 def register(sub: Any) -> None:
@@ -34,6 +34,11 @@ def register(sub: Any) -> None:
         '"leftUpperLeg"; the rest found automatically) or {target joint: source joint}',
     )
     r.add_argument("--root-scale", type=float, help="default: ratio of leg lengths")
+    r.add_argument(
+        "--lock-feet",
+        action="store_true",
+        help="pin the ankles with two-bone IK while the clip's feet are planted",
+    )
     r.add_argument("--scale", default="1", help="length scale of the clip on reading")
     r.add_argument("--target-scale", default="1", help="length scale of the target")
     c = s.add_parser("convert", help="convert a clip (.bvh ⇄ .json), optionally resampled")
@@ -169,6 +174,10 @@ def run(args: argparse.Namespace) -> int:
     m = load_motion(args.clip, scale=resolve_scale(args.scale))
     target = load_skeleton(args.to, scale=resolve_scale(args.target_scale))
     out = retarget(m, target, args.map, args.root_scale)
+    if args.lock_feet:
+        out, skipped = lock_feet(out, contacts(m, toes=False))
+        if skipped:
+            print(f"  not locked ({' and '.join(skipped)} leg: joints between hip, knee, ankle)")
     save_motion(out, args.output)
     src, dst = foot_report(m), foot_report(out)
     print(f"wrote {args.output} ({out.frames} frames, {len(target)} joints)")

@@ -79,6 +79,11 @@ def register(sub: Any) -> None:
         help="joint map for retargeting onto a .lam model: {canonical bone: clip joint} "
         "(VRM names, see `layeranim motion map`) or {model joint: clip joint}",
     )
+    p.add_argument(
+        "--lock-feet",
+        action="store_true",
+        help="pin the ankles with two-bone IK while the clip's feet are planted",
+    )
     p.set_defaults(run=run)
 
 
@@ -191,7 +196,7 @@ def run(args: argparse.Namespace) -> int:
 
         model = from_bundle(load_bundle(args.mesh), args.mesh)
         clip = model.prepare_motion(
-            load_motion(args.motion, scale=resolve_scale(args.scale)), args.map
+            load_motion(args.motion, scale=resolve_scale(args.scale)), args.map, args.lock_feet
         )
         frames = parse_frames(args.frames or "::1", clip.frames)
         if len(frames) > 400:

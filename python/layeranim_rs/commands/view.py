@@ -42,6 +42,11 @@ def register(sub: Any) -> None:
         help="joint map for retargeting onto a .lam model: {canonical bone: clip joint} "
         "(VRM names, see `layeranim motion map`) or {model joint: clip joint}",
     )
+    p.add_argument(
+        "--lock-feet",
+        action="store_true",
+        help="pin the ankles with two-bone IK while the clip's feet are planted",
+    )
     p.set_defaults(run=run)
 
 
@@ -83,7 +88,7 @@ def _bundle_session(args: argparse.Namespace) -> Any:
 
     model = from_bundle(load_bundle(args.mesh), args.mesh)
     motion = model.prepare_motion(
-        load_motion(args.motion, scale=resolve_scale(args.scale)), args.map
+        load_motion(args.motion, scale=resolve_scale(args.scale)), args.map, args.lock_feet
     )
     deformer = model.control_deformer()
 

@@ -61,20 +61,30 @@ class LayeredModel:
             return la.DualQuaternionSkinning.from_binding(self.skeleton_binding)
         raise ValueError(f"unknown deformer {self.deformer!r}; known: {', '.join(DEFORMERS)}")
 
-    def prepare_motion(self, motion: Any, joint_map: Any = None) -> Any:
+    def prepare_motion(self, motion: Any, joint_map: Any = None, lock_feet: bool = False) -> Any:
         """``motion`` on this model's skeleton: as is when the joint names agree (and
         no ``joint_map`` is given), else retargeted (the humanoid bones of both found
         automatically, or ``joint_map``: a dict or JSON file, see
         :func:`layeranim_rs.retarget.load_map`). A clip that cannot drive every
-        required bone is refused with the bones named."""
-        from layeranim_rs.retarget import contacts, retarget
+        required bone is refused with the bones named. A retargeted clip is put on the
+        model's floor where the source's feet are planted (:meth:`settle_on_floor`,
+        report in :attr:`ground_report`); ``lock_feet`` pins the ankles during those
+        contacts with the two-bone IK (:func:`layeranim_rs.retarget.lock_feet`)."""
+        from layeranim_rs.retarget import contacts, lock_feet as lock, retarget
 
         if joint_map is None and list(motion.skeleton.names) == list(self.skeleton.names):
             return motion
         out = retarget(motion, self.skeleton, joint_map)
         on = contacts(motion)
         planted = on.any(axis=1) if on.size else np.zeros(motion.frames, bool)
-        out, self.ground_report = self.settle_on_floor(out, planted)
+        # ankles are pinned (and their sliding measured) while the source's ankles are
+        # planted: a toe contact also covers heel-off, when the ankle has to rise
+        ankles = contacts(motion, toes=False)
+        out, self.ground_report = self.settle_on_floor(out, planted, ankles)
+        if lock_feet:
+            out, skipped = lock(out, ankles)
+            out, self.ground_report = self.settle_on_floor(out, planted, ankles)
+            self.ground_report["feet_not_locked"] = float(len(skipped))
         return out
 
     def floor(self) -> float:
@@ -89,11 +99,13 @@ class LayeredModel:
             out[f] = float(h[:, 1].min())
         return out
 
-    def settle_on_floor(self, motion: Any, planted: np.ndarray) -> tuple[Any, dict[str, float]]:
+    def settle_on_floor(
+        self, motion: Any, planted: np.ndarray, ankles_on: np.ndarray | None = None
+    ) -> tuple[Any, dict[str, float]]:
         """See :func:`layeranim_rs.retarget.settle_on_floor` (this model's mesh)."""
         from layeranim_rs.retarget import settle_on_floor
 
-        return settle_on_floor(motion, planted, self.lowest_heights, self.floor())
+        return settle_on_floor(motion, planted, self.lowest_heights, self.floor(), ankles_on)
 
     def animate(
         self,
