@@ -161,8 +161,13 @@ CMU_OTHER = {
     "LThumb": "LeftThumb",
 }
 CMU_OTHER.update(
-    {k.replace("Left", "Right").replace("LH", "RH").replace("LT", "RT"): v.replace("Left", "Right")
-     .replace("LH", "RH") for k, v in list(CMU_OTHER.items()) if "Left" in k or k[0] == "L"}
+    {
+        k.replace("Left", "Right").replace("LH", "RH").replace("LT", "RT"): v.replace(
+            "Left", "Right"
+        ).replace("LH", "RH")
+        for k, v in list(CMU_OTHER.items())
+        if "Left" in k or k[0] == "L"
+    }
 )
 
 
@@ -251,7 +256,7 @@ def test_the_required_bones_are_found_in_every_convention(
     shared_data: Path, convention: str
 ) -> None:
     checked = 0
-    sources = _sources(shared_data) + [("biped", _demo_skeleton, BIPED)]
+    sources = [*_sources(shared_data), ("biped", _demo_skeleton, BIPED)]
     for label, load, truth in sources:
         if convention == "cmu_other" and truth not in (CMU, BIPED):
             continue
@@ -273,7 +278,13 @@ def test_humanoid_map_api_and_name_hints() -> None:
     assert humanoid.name_bone("thigh_r") == "rightUpperLeg"
     assert humanoid.name_bone("LeftForeArm") == "leftLowerArm"
     assert humanoid.name_bone("Hand_R") == "rightHand"
-    assert humanoid.name_bone("左足首") is None or humanoid.name_bone("左足首", ) is None
+    assert (
+        humanoid.name_bone("左足首") is None
+        or humanoid.name_bone(
+            "左足首",
+        )
+        is None
+    )
     assert humanoid.name_bone("Head_end") is None and humanoid.name_bone("LeftHandIndex1") is None
     assert len(humanoid.REQUIRED) == 15
     # a chain is no humanoid: nothing required is found, and nothing is made up
@@ -308,8 +319,20 @@ def test_a_clip_missing_a_required_bone_is_refused_with_the_names(
     # the CLI says it in one line
     clip = tmp_path / "no_arm.bvh"
     save_motion(no_arm, clip)
-    assert main(["motion", "retarget", str(clip), "--to", str(_save_demo(tmp_path)), "-o",
-                 str(tmp_path / "o.bvh")]) == 1
+    assert (
+        main(
+            [
+                "motion",
+                "retarget",
+                str(clip),
+                "--to",
+                str(_save_demo(tmp_path)),
+                "-o",
+                str(tmp_path / "o.bvh"),
+            ]
+        )
+        == 1
+    )
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "leftHand" in err[0]
     assert not (tmp_path / "o.bvh").exists()
@@ -363,8 +386,11 @@ def _every_clip(shared: Path, max_frames: int = 120) -> list[tuple[str, la.Motio
         if step > 1:  # keep runtime modest: every step-th frame
             lt = None if m.local_translations is None else m.local_translations[::step]
             m = la.Motion(
-                m.skeleton, m.local_rotations[::step], m.root_translations[::step],
-                m.frame_time * step, lt,
+                m.skeleton,
+                m.local_rotations[::step],
+                m.root_translations[::step],
+                m.frame_time * step,
+                lt,
             )
         out.append((f.name, m))
     if not out:
@@ -427,7 +453,7 @@ def test_every_clip_on_the_makehuman_body_stays_on_the_floor(shared_data: Path) 
 
     for name, clip in _every_clip(shared_data, 60):
         out = rt.retarget(clip, skel)
-        out, rep = rt.settle_on_floor(out, rt.contacts(clip).any(axis=1), lowest, floor)
+        out, _ = rt.settle_on_floor(out, rt.contacts(clip).any(axis=1), lowest, floor)
         # MakeHuman lengths are decimetres: 1 cm = 0.1
         _check_on_figure(name, clip, out, skel, lowest(out), floor, 0.1)
         # the arms stay out of the chest: the body keeps its volume (Bandai clips lost
@@ -462,9 +488,7 @@ def test_retargeted_clips_read_back_the_same_from_bvh_and_json(
             assert text.split("OFFSET", 2)[1].split()[:3] == ["0", "0", "0"]
 
 
-def test_motion_map_prints_the_table(
-    shared_data: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
+def test_motion_map_prints_the_table(shared_data: Path, capsys: pytest.CaptureFixture[str]) -> None:
     clip = need(shared_data / "mocap_bvh/cmu/02_01.bvh")
     bandai = need(shared_data / "mocap_bvh/bandai_namco/dataset-1_walk_normal_002.bvh")
     assert main(["motion", "map", str(clip), str(bandai)]) == 0

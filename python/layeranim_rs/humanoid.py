@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass, field
+from itertools import pairwise
 from typing import Any
 
 import numpy as np
@@ -228,9 +229,7 @@ def _limb_split(t: _Tree, chain: list[int], w: int, ratio: float) -> tuple[int, 
         return None
     s_last, _, l_last = runs[-1]
     prev = runs[-2] if len(runs) >= 2 else None
-    interior = [
-        k for k in range(s_last + 1, w) if _seg(t, chain[k], chain[w]) > 0 and k >= 1
-    ]
+    interior = [k for k in range(s_last + 1, w) if _seg(t, chain[k], chain[w]) > 0 and k >= 1]
     straight = prev is None or l_last >= 1.5 * prev[2]
     if straight and interior:
         # both bones inside the straight piece (a collar bone or hip bone in line with
@@ -260,7 +259,7 @@ def _limb_end(t: _Tree, chain: list[int]) -> int:
     begin: walking back while a segment is under 0.6 × the longest and the tip so
     far stays under 0.9 × the longest (a hand or foot is shorter than a forearm or
     shin)."""
-    lens = [_seg(t, a, b) for a, b in zip(chain[:-1], chain[1:])]
+    lens = [_seg(t, a, b) for a, b in pairwise(chain)]
     total = sum(lens)
     acc = 0.0
     for k in range(1, len(chain) - 1):
@@ -341,10 +340,10 @@ def _structure(t: _Tree) -> _Found:
     h2 = max(rest, key=lambda j: (hdist(j, pos[hips]), -j))
     # a standing figure: legs go down from the hips, the spine goes up
     for f in (f1, f2):
-        run = sum(_seg(t, a, b) for a, b in zip(t.path(hips, f)[:-1], t.path(hips, f)[1:]))
+        run = sum(_seg(t, a, b) for a, b in pairwise(t.path(hips, f)))
         if run <= 0 or y[hips] - y[f] < 0.5 * run:
             return _Found({}, ["the legs do not go down from the hips (not a standing pose)"])
-    run = sum(_seg(t, a, b) for a, b in zip(spine_path[:-1], spine_path[1:]))
+    run = sum(_seg(t, a, b) for a, b in pairwise(spine_path))
     if run <= 0 or y[top] - y[hips] < 0.5 * run:
         return _Found({}, ["the spine does not go up from the hips (not a standing pose)"])
     bones["hips"] = hips
@@ -354,7 +353,7 @@ def _structure(t: _Tree) -> _Found:
     for h in (h1, h2):
         chain = t.path(t.lca(h, top), h)
         arms.append((chain, _limb_end(t, chain)))
-    for chain, w in legs + arms:
+    for _chain, w in legs + arms:
         if w < 2:
             return _Found({}, ["a limb has no joint between its start and its end"])
     # forward from the feet (ankle → toe tip; +Z without toes), left = up × forward
@@ -459,8 +458,8 @@ def _names_check(names: list[str], t: _Tree, bones: dict[str, int]) -> dict[str,
             # between the previous and the next found bone of the chain, on one line
             prev = next((out[x] for x in reversed(chain[:k]) if x in out), None)
             nxt = next((out[x] for x in chain[k + 1 :] if x in out), None)
-            ok = (prev is None or t.under(prev, c) and prev != c) and (
-                nxt is None or t.under(c, nxt) and nxt != c
+            ok = (prev is None or (t.under(prev, c) and prev != c)) and (
+                nxt is None or (t.under(c, nxt) and nxt != c)
             )
             if b == "hips":
                 ok = False  # the hips are where legs and spine part: fixed by the structure
@@ -486,8 +485,7 @@ def _turn_to_y(up: tuple[float, float, float]) -> np.ndarray:
 #: Up axes tried in turn: +Y (BVH, glTF, MakeHuman meshes), then +Z (Blender and some
 #: exporters write Z-up), then the rest; the first under which the figure stands wins.
 _UP_TURNS = [
-    _turn_to_y(u)
-    for u in ((0, 1, 0), (0, 0, 1), (0, 0, -1), (1, 0, 0), (-1, 0, 0), (0, -1, 0))
+    _turn_to_y(u) for u in ((0, 1, 0), (0, 0, 1), (0, 0, -1), (1, 0, 0), (-1, 0, 0), (0, -1, 0))
 ]
 
 
@@ -497,9 +495,7 @@ def _positions(skeleton: Skeleton, positions: Any = None) -> np.ndarray:
     )
 
 
-def find_bones(
-    skeleton: Skeleton, positions: Any = None
-) -> tuple[dict[str, int], list[str]]:
+def find_bones(skeleton: Skeleton, positions: Any = None) -> tuple[dict[str, int], list[str]]:
     """({canonical bone: joint index}, problems) from the hierarchy and the pose
     ``positions`` (default: the rest pose), names checked against it."""
     pos = _positions(skeleton, positions)

@@ -224,7 +224,7 @@ def _refuse(what: str, skeleton: Skeleton, idx: dict[str, int], problems: list[s
     miss = humanoid.missing(idx)
     why = f" ({'; '.join(problems)})" if problems else ""
     raise MappingError(
-        f"{what} ({len(skeleton)} joints) has no joint for the required humanoid "
+        f"{what} ({skeleton.n_joints} joints) has no joint for the required humanoid "
         f"bone{'s' if len(miss) > 1 else ''} {', '.join(miss)}{why}; {MAP_HELP}"
     )
 
@@ -237,7 +237,7 @@ def auto_map(source: Skeleton | Motion, target: Skeleton) -> dict[str, str]:
     :class:`~layeranim_rs.humanoid.MappingError` naming the required bones the
     source lacks when the target is humanoid."""
     src_sk = source.skeleton if isinstance(source, Motion) else source
-    tsk, tidx, _ = humanoid.resolve(target)
+    _, tidx, _ = humanoid.resolve(target)
     if humanoid.missing(tidx):
         return name_map(src_sk, target)
     _, sidx, problems = humanoid.resolve(source)
@@ -254,9 +254,10 @@ def _bone_pairs(
     # gives that last bone its direction: mapped by structure, whatever its name
     for t, s in list(pairs.items()):
         tk, sk = target.children(t), source.children(s)
-        if len(tk) == 1 and len(sk) == 1 and not target.children(tk[0]):
-            if not source.children(sk[0]) and tk[0] not in pairs and sk[0] not in pairs.values():
-                pairs[tk[0]] = sk[0]
+        leaves = len(tk) == 1 and len(sk) == 1 and not target.children(tk[0])
+        free = leaves and tk[0] not in pairs and sk[0] not in pairs.values()
+        if free and not source.children(sk[0]):
+            pairs[tk[0]] = sk[0]
     m = {target.names[t]: source.names[s] for t, s in pairs.items()}
     used = set(m.values())
     by_name = {normalise(n): i for i, n in enumerate(source.names)}

@@ -108,7 +108,9 @@ def _map_table(args: argparse.Namespace) -> int:
             )
         )
         return 0
-    width = [max(len(sk.names[i]) for i in idx.values()) if idx else 1 for _, sk, idx, _ in found]
+    width = [
+        max(len(str(sk.names[i])) for i in idx.values()) if idx else 1 for _, sk, idx, _ in found
+    ]
     head = "  ".join(f"{f:<{w}}" for (f, *_), w in zip(found, width, strict=True))
     print(f"{'bone':<18}{head}")
     for b in humanoid.BONES:

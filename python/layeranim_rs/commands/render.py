@@ -196,7 +196,9 @@ def run(args: argparse.Namespace) -> int:
 
         model = from_bundle(load_bundle(args.mesh), args.mesh)
         clip = model.prepare_motion(
-            load_motion(args.motion, scale=resolve_scale(args.scale)), args.map, args.lock_feet
+            load_motion(args.motion, scale=resolve_scale(args.scale)),
+            getattr(args, "map", None),
+            getattr(args, "lock_feet", False),
         )
         frames = parse_frames(args.frames or "::1", clip.frames)
         if len(frames) > 400:

@@ -88,7 +88,9 @@ def _bundle_session(args: argparse.Namespace) -> Any:
 
     model = from_bundle(load_bundle(args.mesh), args.mesh)
     motion = model.prepare_motion(
-        load_motion(args.motion, scale=resolve_scale(args.scale)), args.map, args.lock_feet
+        load_motion(args.motion, scale=resolve_scale(args.scale)),
+        getattr(args, "map", None),
+        getattr(args, "lock_feet", False),
     )
     deformer = model.control_deformer()
 

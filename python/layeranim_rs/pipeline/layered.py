@@ -70,13 +70,14 @@ class LayeredModel:
         model's floor where the source's feet are planted (:meth:`settle_on_floor`,
         report in :attr:`ground_report`); ``lock_feet`` pins the ankles during those
         contacts with the two-bone IK (:func:`layeranim_rs.retarget.lock_feet`)."""
-        from layeranim_rs.retarget import contacts, lock_feet as lock, retarget
+        from layeranim_rs.retarget import contacts, retarget
+        from layeranim_rs.retarget import lock_feet as lock
 
         if joint_map is None and list(motion.skeleton.names) == list(self.skeleton.names):
             return motion
         out = retarget(motion, self.skeleton, joint_map)
         on = contacts(motion)
-        planted = on.any(axis=1) if on.size else np.zeros(motion.frames, bool)
+        planted: np.ndarray = on.any(axis=1) if on.size else np.zeros(motion.frames, bool)
         # ankles are pinned (and their sliding measured) while the source's ankles are
         # planted: a toe contact also covers heel-off, when the ankle has to rise
         ankles = contacts(motion, toes=False)
@@ -240,7 +241,9 @@ def binding_agrees(stored: np.ndarray, recomputed: np.ndarray) -> bool:
     """Same shape, integers equal, floats within :data:`BINDING_RTOL` × max(1, |max|)."""
     if stored.shape != recomputed.shape:
         return False
-    if not (np.issubdtype(stored.dtype, np.floating) or np.issubdtype(recomputed.dtype, np.floating)):
+    if not (
+        np.issubdtype(stored.dtype, np.floating) or np.issubdtype(recomputed.dtype, np.floating)
+    ):
         return bool(np.array_equal(stored, recomputed))
     a, b = stored.astype(np.float64), recomputed.astype(np.float64)
     if not (np.isfinite(a).all() and np.isfinite(b).all()):
