@@ -520,3 +520,62 @@ def test_a_bundle_built_from_a_gltf_skeleton_animates(shared_data: Path, tmp_pat
 
     a = np.linspace(0, 1, 10)
     assert binding_agrees(a, a + 1e-12) and not binding_agrees(a, a + 1e-6)
+
+
+def test_animate_cli_maps_refuses_and_locks_feet(
+    shared_data: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from layeranim_rs.pipeline.bundle import save_bundle
+    from layeranim_rs.pipeline.layered import build, to_bundle
+    from layeranim_rs.pipeline.library import demo_subject
+
+    walk = load_motion(need(shared_data / "mocap_bvh/cmu/02_01.bvh"))
+    short = la.Motion(
+        walk.skeleton, walk.local_rotations[:60], walk.root_translations[:60], walk.frame_time
+    )
+    other, _ = rename(short, "cmu_other")
+    clip = tmp_path / "other.bvh"
+    save_motion(other, clip)
+    subject, _ = demo_subject()
+    model, _ = build(subject, library="biped")
+    lam = tmp_path / "m.lam"
+    save_bundle(to_bundle(model), lam)
+    # the bundle's bones, side by side with the clip's
+    assert main(["motion", "map", str(clip), str(lam)]) == 0
+    row = next(r for r in capsys.readouterr().out.splitlines() if r.startswith("*leftUpperArm"))
+    assert row.split()[1:] == ["LeftShoulder", "LeftArm"]
+    outs = []
+    for extra in ([], ["--lock-feet"]):
+        out = tmp_path / f"a{len(extra)}.pc2"
+        assert main(["animate", str(lam), str(clip), "--scale", "cmu", "-o", str(out), *extra]) == 0
+        text = capsys.readouterr().out
+        assert "on the floor" in text
+        outs.append(float(text.split("feet slide ")[1].split()[0]))
+    assert outs[1] < 0.5 * outs[0]  # locking the feet stops most of the sliding
+    # a map file is used: the left hand driven by the clip's elbow moves the left
+    # hand only (the CLI takes the same file)
+    m = tmp_path / "map.json"
+    m.write_text(json.dumps({"leftHand": "LeftElbow"}))
+    auto = rt.retarget(other, model.skeleton).joint_positions()
+    mapped = rt.retarget(other, model.skeleton, m).joint_positions()
+    moved = np.abs(mapped - auto).max(axis=(0, 2)) > 1e-9
+    assert {model.skeleton.names[j] for j in np.flatnonzero(moved)} <= {
+        "LeftHand",
+        "LeftHand_end",
+    }
+    assert moved.any()
+    out = tmp_path / "b.pc2"
+    assert (
+        main(["animate", str(lam), str(clip), "--scale", "cmu", "-o", str(out), "--map", str(m)])
+        == 0
+    )
+    capsys.readouterr()
+    # a clip without a left forearm is refused in one line naming the bones
+    cut = tmp_path / "cut.bvh"
+    save_motion(_prune(short, "LeftForeArm"), cut)
+    assert (
+        main(["animate", str(lam), str(cut), "--scale", "cmu", "-o", str(tmp_path / "c.pc2")]) == 1
+    )
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "leftLowerArm" in err[0] and "--map" in err[0]
+    assert not (tmp_path / "c.pc2").exists()
