@@ -28,8 +28,9 @@ that bone when it lies where the geometry allows that bone (on the same chain, i
 order). Names never override the side or the chain geometry found.
 
 A skeleton whose rest pose is not a standing figure (e.g. Bandai-Namco BVH files,
-whose zero pose lays every bone along its local x) is mapped on the first frame of
-the clip (:func:`humanoid_map` on a :class:`~layeranim_rs.motion.Motion`).
+whose zero pose lays every bone along its local x) is mapped on the first of the
+frames at 0, ¼, ½, ¾ of the clip where it stands (:func:`humanoid_map` on a
+:class:`~layeranim_rs.motion.Motion`).
 """
 
 from __future__ import annotations
@@ -526,13 +527,25 @@ def resolve(obj: Any, positions: Any = None) -> tuple[Skeleton, dict[str, int], 
     if isinstance(obj, Motion):
         sk = obj.skeleton
         idx, problems = find_bones(sk, positions)
-        if not _complete(idx) and positions is None and obj.frames:
-            idx2, problems2 = find_bones(sk, obj.joint_positions()[0])
-            if len(idx2) > len(idx) or _complete(idx2):
-                idx, problems = idx2, problems2
+        if not _complete(idx) and positions is None:
+            f = standing_frame(obj)
+            if f is not None:
+                idx, problems = find_bones(sk, obj.joint_positions()[f])
         return sk, idx, problems
     idx, problems = find_bones(obj, positions)
     return obj, idx, problems
+
+
+def standing_frame(motion: Any) -> int | None:
+    """The first of the frames at 0, ¼, ½ and ¾ of a clip in which every required bone
+    is found (the figure stands), or None."""
+    if motion.frames == 0:
+        return None
+    pos = motion.joint_positions()
+    for f in sorted({0, motion.frames // 4, motion.frames // 2, 3 * motion.frames // 4}):
+        if _complete(find_bones(motion.skeleton, pos[f])[0]):
+            return f
+    return None
 
 
 def _complete(idx: dict[str, int]) -> bool:

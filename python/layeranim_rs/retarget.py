@@ -384,21 +384,21 @@ def leg_length(skeleton: Skeleton | Motion) -> float | None:
 
 def reference_skeleton(motion: Motion) -> Skeleton:
     """The clip's skeleton with a standing rest pose: as is when its rest pose is a
-    standing figure, else with the first frame's rotations (and joint translations)
-    as its rest. Rotations are transferred relative to each rig's rest, so a rest
+    standing figure, else with the rotations (and joint translations) of the frame
+    :func:`layeranim_rs.humanoid.standing_frame` finds as its rest. Rotations are transferred relative to each rig's rest, so a rest
     that is no pose at all (Bandai-Namco files lay every bone along its local x at
     zero rotation) would twist every limb about its bone."""
     sk = motion.skeleton
-    if not humanoid.missing(humanoid.find_bones(sk)[0]) or motion.frames == 0:
+    if not humanoid.missing(humanoid.find_bones(sk)[0]):
         return sk
-    idx, _ = humanoid.find_bones(sk, motion.joint_positions()[0])
-    if humanoid.missing(idx):
+    f = humanoid.standing_frame(motion)
+    if f is None:
         return sk
     off = sk.rest_offsets.copy()
     if motion.local_translations is not None:
-        off[1:] = motion.local_translations[0][1:]
+        off[:] = motion.local_translations[f]
         off[sk.root] = sk.rest_offsets[sk.root]
-    return Skeleton(sk.names, sk.parents, off, motion.local_rotations[0])
+    return Skeleton(sk.names, sk.parents, off, motion.local_rotations[f])
 
 
 def retarget(
