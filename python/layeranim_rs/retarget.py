@@ -385,9 +385,10 @@ def leg_length(skeleton: Skeleton | Motion) -> float | None:
 def reference_skeleton(motion: Motion) -> Skeleton:
     """The clip's skeleton with a standing rest pose: as is when its rest pose is a
     standing figure, else with the rotations (and joint translations) of the frame
-    :func:`layeranim_rs.humanoid.standing_frame` finds as its rest. Rotations are transferred relative to each rig's rest, so a rest
-    that is no pose at all (Bandai-Namco files lay every bone along its local x at
-    zero rotation) would twist every limb about its bone."""
+    :func:`layeranim_rs.humanoid.standing_frame` finds as its rest. Rotations are
+    transferred relative to each rig's rest, so a rest that is no pose at all
+    (Bandai-Namco files lay every bone along its local x at zero rotation) would twist
+    every limb about its bone."""
     sk = motion.skeleton
     if not humanoid.missing(humanoid.find_bones(sk)[0]):
         return sk
@@ -576,6 +577,66 @@ def _qconj(a: np.ndarray) -> np.ndarray:
     return np.array([-a[0], -a[1], -a[2], a[3]])
 
 
+def _qaxis(axis: np.ndarray, angle: float) -> np.ndarray:
+    h = 0.5 * angle
+    return np.array([*(np.sin(h) * axis), np.cos(h)])
+
+
+def _qarc(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Shortest rotation taking direction ``u`` to ``v``."""
+    u = u / np.linalg.norm(u)
+    v = v / np.linalg.norm(v)
+    c = float(np.dot(u, v))
+    if c < -1 + 1e-12:
+        a = np.cross(u, [1.0, 0.0, 0.0])
+        if np.linalg.norm(a) < 1e-6:
+            a = np.cross(u, [0.0, 1.0, 0.0])
+        return _qaxis(a / np.linalg.norm(a), np.pi)
+    q = np.array([*np.cross(u, v), 1.0 + c])
+    return q / np.linalg.norm(q)
+
+
+def _leg_ik(
+    sk: Skeleton, pose: Pose, hip: int, knee: int, foot: int, goal: np.ndarray
+) -> np.ndarray:
+    """Local rotations (all joints) with the ankle at ``goal``: the knee bends in its
+    current plane to the distance, then the hip swings the leg onto it. Joints between
+    hip, knee and ankle (twist joints, in line with the bones) are carried along, so
+    this works where the core's two-bone IK needs parent, child and grandchild."""
+    rot = np.array(pose.rotations, dtype=np.float64)
+    p, w = sk.fk(pose)
+    h, k, a = p[hip], p[knee], p[foot]
+    la, lb = float(np.linalg.norm(k - h)), float(np.linalg.norm(a - k))
+    if la == 0 or lb == 0:
+        return rot
+    d = float(np.clip(np.linalg.norm(goal - h), abs(la - lb) + 1e-9, la + lb - 1e-9))
+    u, v = h - k, a - k
+    cur = float(np.arccos(np.clip(np.dot(u, v) / (la * lb), -1, 1)))
+    want = float(np.arccos(np.clip((la * la + lb * lb - d * d) / (2 * la * lb), -1, 1)))
+    n = np.cross(u, v)
+    if np.linalg.norm(n) < 1e-9 * la * lb:
+        # a straight leg: bend forward (knees point where the hip's parent faces)
+        n = np.cross(u, _qrot(w[sk.parents[hip]], np.array([0.0, 0.0, 1.0])))
+    if np.linalg.norm(n) > 0:
+        n = n / np.linalg.norm(n)
+        turn = _qaxis(n, want - cur)  # opens the angle at the knee from cur to want
+        parent = w[sk.parents[knee]]
+        rot[knee] = _qmul(_qconj(parent), _qmul(turn, w[knee]))
+        rot[knee] /= np.linalg.norm(rot[knee])
+    p2, w2 = sk.fk(Pose(rot, pose.root_translation, pose.translations))
+    if np.linalg.norm(p2[foot] - h) > 0 and np.linalg.norm(goal - h) > 0:
+        swing = _qarc(p2[foot] - h, goal - h)
+        parent = w2[sk.parents[hip]]
+        rot[hip] = _qmul(_qconj(parent), _qmul(swing, w2[hip]))
+        rot[hip] /= np.linalg.norm(rot[hip])
+    return rot
+
+
+def _qrot(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    u, s = q[:3], q[3]
+    return 2 * np.dot(u, v) * u + (s * s - np.dot(u, u)) * v + 2 * s * np.cross(u, v)
+
+
 def lock_feet(motion: Motion, planted: np.ndarray, blend: int = 3) -> tuple[Motion, list[str]]:
     """Pin each ankle where it stands while its foot is planted (``planted``: frames ×
     (left, right), the source's :func:`contacts`), with the two-bone IK of thigh and
@@ -595,9 +656,7 @@ def lock_feet(motion: Motion, planted: np.ndarray, blend: int = 3) -> tuple[Moti
         if foot is None or knee is None or hip is None:
             skipped.append(side)
             continue
-        if sk.parents[foot] != knee or sk.parents[knee] != hip:
-            skipped.append(side)
-            continue
+        direct = sk.parents[foot] == knee and sk.parents[knee] == hip
         on = planted[:, col]
         f = 0
         while f < motion.frames:
@@ -621,13 +680,17 @@ def lock_feet(motion: Motion, planted: np.ndarray, blend: int = 3) -> tuple[Moti
                 goal = free + w * (pin - free)
                 lt = None if motion.local_translations is None else motion.local_translations[g]
                 pose = Pose(rot[g], motion.root_translations[g], lt)
-                solved, _reached, _err = two_bone_ik(sk, pose, foot, goal)
-                r = solved.rotations
+                if direct:
+                    solved, _reached, _err = two_bone_ik(sk, pose, foot, goal)
+                    r = solved.rotations
+                else:
+                    r = _leg_ik(sk, pose, hip, knee, foot, goal)
+                    solved = Pose(r, motion.root_translations[g], lt)
                 rot[g, hip], rot[g, knee] = r[hip], r[knee]
                 # the foot keeps its world orientation (toes stay where they were)
                 _, w_old = sk.fk(pose)
                 _, w_new = sk.fk(solved)
-                rot[g, foot] = _qmul(_qconj(w_new[knee]), w_old[foot])
+                rot[g, foot] = _qmul(_qconj(w_new[sk.parents[foot]]), w_old[foot])
     out = Motion(
         sk,
         rot,
