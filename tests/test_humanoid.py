@@ -456,6 +456,12 @@ def test_every_clip_on_the_makehuman_body_stays_on_the_floor(shared_data: Path) 
         out, _ = rt.settle_on_floor(out, rt.contacts(clip).any(axis=1), lowest, floor)
         # MakeHuman lengths are decimetres: 1 cm = 0.1
         _check_on_figure(name, clip, out, skel, lowest(out), floor, 0.1)
+        # --lock-feet pins the ankles (MakeHuman legs have twist joints in between)
+        ankles = rt.contacts(clip, toes=False)
+        locked, skipped = rt.lock_feet(out, ankles)
+        assert not skipped
+        free, pinned = rt.ankle_slide(out, ankles), rt.ankle_slide(locked, ankles)
+        assert pinned <= 0.5 * free + 1e-9, f"{name}: slide {free:.3g} -> {pinned:.3g}"
         # the arms stay out of the chest: the body keeps its volume (Bandai clips lost
         # 22-27% when their zero pose was taken as the rest pose)
         vols = []
