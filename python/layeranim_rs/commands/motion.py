@@ -9,7 +9,7 @@ from typing import Any
 
 from layeranim_rs.io import load_skeleton
 from layeranim_rs.motion import load_motion, resolve_scale, save_motion
-from layeranim_rs.retarget import contacts, foot_report, lock_feet, retarget
+from layeranim_rs.retarget import ankle_slide, contacts, foot_report, lock_feet, retarget
 
 
 def register(sub: Any) -> None:
@@ -183,6 +183,11 @@ def run(args: argparse.Namespace) -> int:
     save_motion(out, args.output)
     src, dst = foot_report(m), foot_report(out)
     print(f"wrote {args.output} ({out.frames} frames, {len(target)} joints)")
+    ankles = contacts(m, toes=False)
+    print(
+        f"  ankles while the clip's are planted ({int(ankles.sum())} foot-frames): slide "
+        f"{ankle_slide(m, ankles):.4g} -> {ankle_slide(out, ankles):.4g} /s"
+    )
     for side in ("left", "right"):
         if f"{side}_min_height" in src and f"{side}_min_height" in dst:
             print(
