@@ -278,13 +278,8 @@ def test_humanoid_map_api_and_name_hints() -> None:
     assert humanoid.name_bone("thigh_r") == "rightUpperLeg"
     assert humanoid.name_bone("LeftForeArm") == "leftLowerArm"
     assert humanoid.name_bone("Hand_R") == "rightHand"
-    assert (
-        humanoid.name_bone("左足首") is None
-        or humanoid.name_bone(
-            "左足首",
-        )
-        is None
-    )
+    assert humanoid._side("左足首") == "left" and humanoid._side("右手") == "right"
+    assert humanoid._side("Lf_foot") == "left" and humanoid._side("Spine") is None
     assert humanoid.name_bone("Head_end") is None and humanoid.name_bone("LeftHandIndex1") is None
     assert len(humanoid.REQUIRED) == 15
     # a chain is no humanoid: nothing required is found, and nothing is made up
