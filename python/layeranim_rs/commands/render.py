@@ -80,6 +80,17 @@ def register(sub: Any) -> None:
     )
     p.add_argument("--supersample", type=int, default=2, help="anti-aliasing samples per axis")
     p.add_argument("--background", default=None, help="background colour #rrggbb[aa]")
+    p.add_argument(
+        "--map",
+        metavar="JSON",
+        help="joint map for retargeting onto a .lam model: {canonical bone: clip joint} "
+        "(VRM names, see `layeranim motion map`) or {model joint: clip joint}",
+    )
+    p.add_argument(
+        "--lock-feet",
+        action="store_true",
+        help="pin the ankles with two-bone IK while the clip's feet are planted",
+    )
     p.set_defaults(run=run)
 
 
@@ -191,8 +202,12 @@ def run(args: argparse.Namespace) -> int:
         from layeranim_rs.pipeline.layered import from_bundle
 
         model = from_bundle(load_bundle(args.mesh), args.mesh)
-        clip = load_motion(args.motion, scale=resolve_scale(args.scale), animation=args.animation)
-        clip = model.prepare_motion(clip)
+        clip = load_motion(
+            args.motion, scale=resolve_scale(args.scale), animation=getattr(args, "animation", None)
+        )
+        clip = model.prepare_motion(
+            clip, getattr(args, "map", None), getattr(args, "lock_feet", False)
+        )
         frames = parse_frames(args.frames or "::1", clip.frames)
         if len(frames) > 400:
             raise ValueError(f"{len(frames)} frames is too many for one sheet; use a STEP")

@@ -50,6 +50,17 @@ def register(sub: Any) -> None:
     p.add_argument("--port", type=int, default=0, help="port (default: a free one)")
     p.add_argument("--size", default="480x480", help="WIDTHxHEIGHT of the server's still pictures")
     p.add_argument("--no-browser", action="store_true", help="print the URL only")
+    p.add_argument(
+        "--map",
+        metavar="JSON",
+        help="joint map for retargeting onto a .lam model: {canonical bone: clip joint} "
+        "(VRM names, see `layeranim motion map`) or {model joint: clip joint}",
+    )
+    p.add_argument(
+        "--lock-feet",
+        action="store_true",
+        help="pin the ankles with two-bone IK while the clip's feet are planted",
+    )
     p.set_defaults(run=run)
 
 
@@ -97,7 +108,9 @@ def build_session(args: argparse.Namespace) -> Any:
                 "motion with rotations (BVH or key-frame JSON)"
             )
         motion = load_motion(motion_path, scale=scale, animation=animation)
-        return _bundle_session(args.mesh, motion, size)
+        return _bundle_session(
+            args.mesh, motion, size, getattr(args, "map", None), getattr(args, "lock_feet", False)
+        )
     src = open_source(args.mesh)
     layers = {"high-res": src.highres}
     if src.control is not None:
@@ -114,7 +127,13 @@ def build_session(args: argparse.Namespace) -> Any:
     return Session(mode="view", layers=layers, player=clip, texture=src.texture, size=size)
 
 
-def _bundle_session(path: str, motion: Any, size: tuple[int, int]) -> Any:
+def _bundle_session(
+    path: str,
+    motion: Any,
+    size: tuple[int, int],
+    joint_map: str | None = None,
+    lock_feet: bool = False,
+) -> Any:
     """A layered model: the motion (retargeted to the model's skeleton) drives the
     skeleton, the control model (its deformer) and the high-res mesh (its binding)."""
     from layeranim_rs.io.bundle import load_bundle
@@ -124,7 +143,7 @@ def _bundle_session(path: str, motion: Any, size: tuple[int, int]) -> Any:
     from layeranim_rs.web.sources import _decode
 
     model = from_bundle(load_bundle(path), path)
-    clip = player.from_model(model, model.prepare_motion(motion))
+    clip = player.from_model(model, model.prepare_motion(motion, joint_map, lock_feet))
     texture = _decode(model.texture.data) if model.texture is not None else None
     return Session(
         mode="view",

@@ -48,6 +48,8 @@ class LayeredModel:
     texture: Any = None  # layeranim_rs.io.bundle.Texture
     units: str = "m"
     provenance: dict[str, Any] = field(default_factory=dict)
+    #: set by :meth:`prepare_motion` when it retargets: see :meth:`settle_on_floor`
+    ground_report: dict[str, float] = field(default_factory=dict)
 
     def control_deformer(self) -> Any:
         """The object whose ``deform_into(pose, out)`` moves the control model."""
@@ -59,14 +61,52 @@ class LayeredModel:
             return la.DualQuaternionSkinning.from_binding(self.skeleton_binding)
         raise ValueError(f"unknown deformer {self.deformer!r}; known: {', '.join(DEFORMERS)}")
 
-    def prepare_motion(self, motion: Any) -> Any:
-        """``motion`` on this model's skeleton: as is when the joint names agree,
-        else retargeted through the built-in joint namings."""
-        from layeranim_rs.retarget import retarget
+    def prepare_motion(self, motion: Any, joint_map: Any = None, lock_feet: bool = False) -> Any:
+        """``motion`` on this model's skeleton: as is when the joint names agree (and
+        no ``joint_map`` is given), else retargeted (the humanoid bones of both found
+        automatically, or ``joint_map``: a dict or JSON file, see
+        :func:`layeranim_rs.retarget.load_map`). A clip that cannot drive every
+        required bone is refused with the bones named. A retargeted clip is put on the
+        model's floor where the source's feet are planted (:meth:`settle_on_floor`,
+        report in :attr:`ground_report`); ``lock_feet`` pins the ankles during those
+        contacts with the two-bone IK (:func:`layeranim_rs.retarget.lock_feet`)."""
+        from layeranim_rs.retarget import contacts, retarget
+        from layeranim_rs.retarget import lock_feet as lock
 
-        if list(motion.skeleton.names) == list(self.skeleton.names):
+        if joint_map is None and list(motion.skeleton.names) == list(self.skeleton.names):
             return motion
-        return retarget(motion, self.skeleton)
+        out = retarget(motion, self.skeleton, joint_map)
+        on = contacts(motion)
+        planted: np.ndarray = on.any(axis=1) if on.size else np.zeros(motion.frames, bool)
+        # ankles are pinned (and their sliding measured) while the source's ankles are
+        # planted: a toe contact also covers heel-off, when the ankle has to rise
+        ankles = contacts(motion, toes=False)
+        out, self.ground_report = self.settle_on_floor(out, planted, ankles)
+        if lock_feet:
+            out, skipped = lock(out, ankles)
+            out, self.ground_report = self.settle_on_floor(out, planted, ankles)
+            self.ground_report["feet_not_locked"] = float(len(skipped))
+        return out
+
+    def floor(self) -> float:
+        """Height of the floor the model stands on at rest: its lowest vertex (+Y up)."""
+        return float(self.highres.vertices[:, 1].min())
+
+    def lowest_heights(self, motion: Any) -> np.ndarray:
+        """Per frame of ``motion``, the height of the lowest high-res vertex."""
+        out = np.empty(motion.frames)
+        for f, _c, h in self.animate(motion):
+            assert h is not None
+            out[f] = float(h[:, 1].min())
+        return out
+
+    def settle_on_floor(
+        self, motion: Any, planted: np.ndarray, ankles_on: np.ndarray | None = None
+    ) -> tuple[Any, dict[str, float]]:
+        """See :func:`layeranim_rs.retarget.settle_on_floor` (this model's mesh)."""
+        from layeranim_rs.retarget import settle_on_floor
+
+        return settle_on_floor(motion, planted, self.lowest_heights, self.floor(), ankles_on)
 
     def animate(
         self,
