@@ -314,3 +314,37 @@ def test_baked_glb_too_large_is_refused_before_any_frame(biped, walk, tmp_path, 
     with pytest.raises(ValueError, match=r"--frames A:B:STEP.*-o OUT\.pc2.*layeranim skin"):
         export_animation(biped, long, tmp_path / "long.glb", "glb", progress=False)
     assert calls == [] and list(tmp_path.iterdir()) == []
+
+
+def test_usd_skel_skins_as_the_fit_does(fitted, biped, walk, tmp_path):
+    """The UsdSkel stage, skinned by OpenUSD's own UsdSkel evaluation at a time code,
+    gives the fit's positions; metadata as the baked USD export."""
+    pytest.importorskip("pxr")
+    from pxr import Usd, UsdGeom, UsdSkel
+
+    from layeranim_rs.io.usd_skel import export_usd_skel
+
+    out = tmp_path / "skin.usda"
+    export_usd_skel(
+        out, biped.highres, biped.skeleton, fitted.joints, fitted.weights, fitted.inverse_bind,
+        [("walk", walk)],
+    )  # fmt: skip
+    stage = Usd.Stage.Open(str(out))
+    assert UsdGeom.GetStageMetersPerUnit(stage) == 1.0
+    assert stage.GetTimeCodesPerSecond() == pytest.approx(walk.fps)
+    assert stage.GetEndTimeCode() == walk.frames - 1
+    cache = UsdSkel.Cache()
+    root = UsdSkel.Root(stage.GetPrimAtPath("/root"))
+    cache.Populate(root, Usd.TraverseInstanceProxies())
+    (binding,) = cache.ComputeSkelBindings(root, Usd.TraverseInstanceProxies())
+    skel_query = cache.GetSkelQuery(binding.GetSkeleton())
+    (target,) = binding.GetSkinningTargets()
+    s = skinning.skinning_transforms(biped.skeleton, [walk.pose(60)])[0]
+    want = fitted.deform(biped.highres.vertices, s)
+    xf = skel_query.ComputeSkinningTransforms(Usd.TimeCode(60))
+    points = UsdGeom.Mesh(target.GetPrim()).GetPointsAttr().Get()
+    assert target.ComputeSkinnedPoints(xf, points, Usd.TimeCode(60))
+    np.testing.assert_allclose(np.array(points), want, atol=1e-4)
+    validation = pytest.importorskip("pxr.UsdValidation")
+    ctx = validation.ValidationContext(validation.ValidationRegistry().GetOrLoadAllValidators())
+    assert [e.GetName() for e in ctx.Validate(stage)] == []

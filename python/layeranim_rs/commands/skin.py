@@ -28,7 +28,14 @@ def register(sub: Any) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("bundle", metavar="BUNDLE", help="a .lam layered model")
-    p.add_argument("-o", "--output", required=True, metavar="OUT.glb", help="the skinned .glb")
+    p.add_argument(
+        "-o",
+        "--output",
+        required=True,
+        metavar="OUT",
+        help="the skinned file: .glb (glTF skin + animations) or .usda/.usdc (UsdSkel, needs "
+        "usd-core; the first --motion becomes the skeleton's animation)",
+    )
     p.add_argument(
         "--motion",
         action="append",

@@ -70,6 +70,7 @@ FORMATS: tuple[Format, ...] = (
     ),
     Format("animation", "obj", (), _IO + "obj_sequence", save="save_obj_animation", folder=True),
     Format("skin", "glb", (".glb",), _IO + "gltf_skin", save="save_skin"),
+    Format("skin", "usd", (".usd", ".usda", ".usdc"), _IO + "usd_skel", save="save_skin"),
     Format("bundle", "lam", (".lam",), _IO + "bundle", "load_bundle", "save_bundle"),
 )
 
