@@ -184,7 +184,8 @@ def test_rigged_gltf_is_a_control_model_that_animates_and_exports(shared_data, t
     joint = int(np.bincount(joints[weights > 0.5], minlength=len(sk.names))[1:].argmax()) + 1
     motion = _motion(sk, joint, (0.0, 0.0, 1.0))
     out = export_animation(model, motion, tmp_path / "cesium.pc2", "pc2", progress=False)
-    pc2 = read_pc2(out[1])
+    assert [p.suffix for p in out] == [".pc2", ".obj"]  # the main file first
+    pc2 = read_pc2(out[0])
     assert pc2.n_samples == motion.frames and np.isfinite(pc2.frames).all()
     np.testing.assert_allclose(pc2.frames[0], mesh.vertices, atol=1e-5 * mesh.diagonal())
     assert np.abs(pc2.frames[-1] - pc2.frames[0]).max() > 1e-3

@@ -48,7 +48,8 @@ def export_animation(
 ) -> list[Path]:
     """Deform the model through ``frames`` of ``motion`` (already on the model's
     skeleton) and write ``fmt`` to ``out`` (a file, or a folder for ``obj``).
-    Returns the files written."""
+    Returns the files written, the main file first (as ``save_animation``: the PC2
+    before its rest-pose OBJ)."""
     if fmt not in FORMATS:
         raise ValueError(f"unknown format {fmt!r}; known: {', '.join(FORMATS)}")
     frames = frames if frames is not None else range(motion.frames)
@@ -75,6 +76,5 @@ def export_animation(
     options: dict[str, Any] = {"fps": fps, "texture": texture, "progress": progress}
     if fmt == "pc2":
         options.update(start_frame=float(frames.start), sample_rate=float(step))
-    written = registry.save("animation", out, mesh, gen(), format=fmt, **options)
-    # this function has always named the rest-pose OBJ before the PC2 it goes with
-    return written[::-1] if fmt == "pc2" else written
+    written: list[Path] = registry.save("animation", out, mesh, gen(), format=fmt, **options)
+    return written
