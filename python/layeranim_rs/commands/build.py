@@ -13,9 +13,12 @@ def register(sub: Any) -> None:
         help="build a layered model (.lam) from a scan and a library model",
         description=(
             "Build a layered model: the high-res mesh (a mesh file, or a recording folder / "
-            "patch folder that is fused first with --voxel-size), a skeleton and control model "
-            "(a library model fitted automatically, or --control and --skeleton), and both "
-            "bindings. Prints both bind reports. Correct the skeleton with 'layeranim fit'."
+            "patch folder that is fused first with --voxel-size), a skeleton (a library model "
+            "fitted automatically, '--skeleton auto' from the scan's curve skeleton, or a "
+            "skeleton file) and a control model (the library's, --control, or generated from "
+            "the scan when a skeleton is given without one), and both bindings. Prints both "
+            "bind reports and warns about joints outside the scan and a control model far "
+            "from it. Correct the skeleton with 'layeranim fit'."
         ),
     )
     p.add_argument("input", metavar="SCAN", help="mesh file, recording folder or patch folder")
@@ -27,9 +30,37 @@ def register(sub: Any) -> None:
         help="library model to fit (default biped)",
     )
     p.add_argument("--control", metavar="MESH", help="a control model instead of the library's")
-    p.add_argument("--skeleton", metavar="FILE", help="its skeleton (JSON, BVH, glTF, .mhskel)")
+    p.add_argument(
+        "--skeleton",
+        metavar="FILE|auto",
+        help="a skeleton file (JSON, BVH, glTF, .mhskel), or 'auto': made from the scan",
+    )
+    p.add_argument("--joints", type=int, metavar="N", help="with --skeleton auto: about N joints")
+    p.add_argument(
+        "--joint-spacing",
+        type=float,
+        metavar="S",
+        help="with --skeleton auto: a joint every S along each chain (mesh units)",
+    )
+    p.add_argument(
+        "--root",
+        metavar="WHERE",
+        help="with --skeleton auto: 'centre' (of mass, default), an axis such as -z (the end "
+        "farthest along it), an end's name (end0…) or a point x,y,z",
+    )
     p.add_argument("--texture", metavar="IMAGE", help="texture image of the high-res mesh")
-    p.add_argument("--up", default="y", choices=["y", "z"], help="the scan's up axis (y)")
+    p.add_argument(
+        "--up",
+        default="y",
+        choices=["x", "y", "z", "-x", "-y", "-z"],
+        help="the scan's up axis, for a library fit (y)",
+    )
+    p.add_argument(
+        "--forward",
+        choices=["x", "y", "z", "-x", "-y", "-z"],
+        help="the way the scan faces, for a library fit (default: detected; a biped on y or z "
+        "faces +z or -y)",
+    )
     p.add_argument(
         "--control-faces",
         type=int,
@@ -80,11 +111,17 @@ def run(args: argparse.Namespace) -> int:
     src = Path(args.input)
     highres = load_highres(src, args.voxel_size)
     control = la.load_mesh(args.control) if args.control else None
-    skeleton = load_skeleton(args.skeleton) if args.skeleton else None
+    skeleton: Any = None
+    if args.skeleton == "auto":
+        skeleton = "auto"
+    elif args.skeleton:
+        skeleton = load_skeleton(args.skeleton)
+    if skeleton != "auto" and (args.joints or args.joint_spacing or args.root):
+        raise ValueError("--joints, --joint-spacing and --root go with --skeleton auto")
     texture = texture_of(highres, src if src.is_file() else None, args.texture)
     model, rep = build(
         highres,
-        library=None if control is not None else args.library,
+        library=None if skeleton is not None else args.library,
         control=control,
         skeleton=skeleton,
         up=args.up,
@@ -92,6 +129,10 @@ def run(args: argparse.Namespace) -> int:
         deformer=args.deformer,
         texture=texture,
         log=print,
+        forward=args.forward,
+        joints=args.joints,
+        joint_spacing=args.joint_spacing,
+        root=args.root,
     )
     reports = model.reports()
     kb, sb = reports["skeleton_binding"], reports["surface_binding"]
@@ -101,6 +142,10 @@ def run(args: argparse.Namespace) -> int:
     print("high-res → control (point-to-surface):")
     for k, v in sb.items():
         print(f"  {k:<28s} {v}")
+    print("scan ↔ layers:")
+    print(f"  {'joints_outside_scan':<28s} {rep.joints_outside or 'none'}")
+    mean_d, max_d = rep.control_distance
+    print(f"  {'scan → control distance':<28s} mean {mean_d:.4g}, max {max_d:.4g}")
     for k, v in rep.seconds.items():
         print(f"  {k:<28s} {v:.2f} s")
     save_bundle(to_bundle(model, {"source": str(src)}), args.output)

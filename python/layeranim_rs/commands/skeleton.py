@@ -1,5 +1,6 @@
 """``layeranim skeleton info FILE``: joints, hierarchy and size of a skeleton file;
-``layeranim skeleton convert IN OUT``: between skeleton formats."""
+``layeranim skeleton convert IN OUT``: between skeleton formats;
+``layeranim skeleton auto SCAN -o OUT``: a skeleton made from a scan's curve skeleton."""
 
 from __future__ import annotations
 
@@ -15,7 +16,7 @@ from layeranim_rs.retarget import canonical_joints
 def register(sub: Any) -> None:
     p = sub.add_parser(
         "skeleton",
-        help="inspect or convert skeleton files",
+        help="inspect, convert or make skeleton files (auto: from a scan)",
         description=f"Skeleton files: {', '.join(SKELETON_FORMATS)}.",
     )
     s = p.add_subparsers(dest="skeleton_command", metavar="ACTION", required=True)
@@ -28,6 +29,30 @@ def register(sub: Any) -> None:
     c.add_argument("file", metavar="IN")
     c.add_argument("out", metavar="OUT")
     c.add_argument("--scale", default="1", help="length scale or unit applied on reading")
+    a = s.add_parser(
+        "auto",
+        help="make a skeleton for any closed scan from its curve skeleton",
+        description=(
+            "A skeleton from the scan's curve skeleton (the Reeb graph of the geodesic "
+            "distance from an extremity): joints at forks, at ends and along each chain; the "
+            "root at the centre of mass or where --root says; every joint inside the scan "
+            "(joints that cannot be brought inside are reported). Works in any orientation."
+        ),
+    )
+    a.add_argument("scan", metavar="SCAN", help="mesh file (closed or nearly closed)")
+    a.add_argument(
+        "-o", "--output", required=True, metavar="OUT", help="skeleton file (.json, .bvh)"
+    )
+    a.add_argument("--joints", type=int, metavar="N", help="about N joints")
+    a.add_argument(
+        "--joint-spacing", type=float, metavar="S", help="a joint every S along each chain"
+    )
+    a.add_argument(
+        "--root",
+        metavar="WHERE",
+        help="'centre' (of mass, default), an axis such as -z (the end farthest along it), an "
+        "end's name (end0…) or a point x,y,z",
+    )
     p.set_defaults(run=run)
 
 
@@ -62,6 +87,8 @@ def _depths(sk: Any) -> list[int]:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.skeleton_command == "auto":
+        return run_auto(args)
     scale = resolve_scale(args.scale)
     if args.skeleton_command == "convert":
         save_skeleton(load_skeleton(args.file, scale=scale), args.out)
@@ -84,4 +111,19 @@ def run(args: argparse.Namespace) -> int:
         sk = load_skeleton(args.file, scale=scale)
         for j in sk.order():
             print("  " + "  " * d[j] + sk.names[j])
+    return 0
+
+
+def run_auto(args: argparse.Namespace) -> int:
+    from layeranim_rs.io import load_mesh
+    from layeranim_rs.pipeline.autoskel import auto_skeleton
+
+    if args.joints is not None and args.joint_spacing is not None:
+        raise ValueError("give --joints or --joint-spacing, not both")
+    mesh = load_mesh(args.scan)
+    sk, rep = auto_skeleton(mesh, joints=args.joints, spacing=args.joint_spacing, root=args.root)
+    save_skeleton(sk, args.output)
+    print(f"{args.output}: {sk.n_joints} joints; {rep.summary()}")
+    for name, d in rep.outside.items():
+        print(f"  WARNING joint {name} is outside the scan by {d:.4g}")
     return 0

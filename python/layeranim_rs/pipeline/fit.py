@@ -2,7 +2,8 @@
 whose skeletons are placed by hand in two orthogonal views; the hand here only
 corrects, with ``layeranim fit``).
 
-Steps, for a scan standing upright (``up`` axis, default +y) and facing +z:
+Steps, for a scan standing on any ``up`` axis (default +y) and facing ``forward``
+(given, or detected: :func:`detect_forward`), in the template's frame:
 
 1. **Proportions**: the template's joint positions are scaled per axis to the scan's
    bounding box (height along ``up``, span across) and placed on its base.
@@ -59,19 +60,67 @@ def _template_extent(t: Template) -> tuple[F64, F64]:
     return (pts - rad).min(axis=0), (pts + rad).max(axis=0)
 
 
-def _axis_frame(up: str) -> npt.NDArray[np.float64]:
-    """Rotation taking the scan's axes to the template's (y up)."""
-    if up == "y":
-        return np.eye(3)
-    if up == "z":  # z up, facing -y  →  y up, facing +z
-        return np.array([[1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0]])
-    raise ValueError(f"up must be 'y' or 'z', got {up!r}")
+AXES = ("x", "y", "z", "-x", "-y", "-z", "+x", "+y", "+z")
+
+
+def axis_vector(name: str) -> F64:
+    """The unit vector of an axis name ``x``, ``-y``, ``+z``…"""
+    n = name.strip().lower()
+    if n not in AXES:
+        raise ValueError(f"an axis is one of x, y, z, -x, -y, -z; got {name!r}")
+    v = np.zeros(3)
+    v["xyz".index(n[-1])] = -1.0 if n.startswith("-") else 1.0
+    return v
+
+
+def detect_forward(vertices: F64, up: str, kind: str) -> str:
+    """The scan's forward axis, perpendicular to ``up``: for a quadruped (or a chain)
+    the horizontal axis of largest extent, for a biped the one of smallest (a person
+    is thinner front to back than side to side). The sign is +, unless the front half
+    along it is lower than the back (an animal holds its head above its tail)."""
+    u = axis_vector(up)
+    ext = np.ptp(vertices, axis=0)
+    cand = [k for k in range(3) if abs(u[k]) < 0.5]
+    k = max(cand, key=lambda c: ext[c]) if kind != "biped" else min(cand, key=lambda c: ext[c])
+    f = np.zeros(3)
+    f[k] = 1.0
+    if kind == "quadruped":
+        along = vertices @ f
+        height = vertices @ u
+        mid = 0.5 * (along.min() + along.max())
+        front, back = height[along > mid], height[along <= mid]
+        if len(front) and len(back) and np.quantile(front, 0.95) < np.quantile(back, 0.95):
+            f = -f
+    return ("-" if f.sum() < 0 else "") + "xyz"[k]
+
+
+def _axis_frame(up: str, forward: str | None = None) -> npt.NDArray[np.float64]:
+    """Rotation taking the scan's axes to the template's (y up, facing +z, left +x).
+    ``forward`` defaults to +z for ``up`` y and −y for ``up`` z (the convention of
+    z-up tools)."""
+    if forward is None:
+        defaults = {"y": "z", "+y": "z", "z": "-y", "+z": "-y"}
+        if up.strip().lower() not in defaults:
+            raise ValueError(f"give the forward axis for up {up!r}")
+        forward = defaults[up.strip().lower()]
+    u, f = axis_vector(up), axis_vector(forward)
+    if abs(float(u @ f)) > 1e-9:
+        raise ValueError(f"the forward axis {forward!r} must be perpendicular to up {up!r}")
+    left = np.cross(u, f)
+    return np.array([left, u, f])
 
 
 def fit_template(
-    template: Template, vertices: npt.ArrayLike, up: str = "y", refine: bool = True
+    template: Template,
+    vertices: npt.ArrayLike,
+    up: str = "y",
+    refine: bool = True,
+    forward: str | None = None,
 ) -> tuple[Template, FitReport]:
-    """Place ``template`` inside the surface points ``vertices`` (n, 3).
+    """Place ``template`` inside the surface points ``vertices`` (n, 3), standing on
+    ``up`` (``x``, ``y``, ``z``, ``-x``…) and facing ``forward`` (default: detected, see
+    :func:`detect_forward`; a biped standing on y or z keeps the conventions +z for y up
+    and −y for z up).
 
     Returns the fitted template (positions and radii in the scan's frame) and a report.
     """
@@ -80,7 +129,10 @@ def fit_template(
         raise ValueError(f"vertices must be (n, 3) with n >= 10, got shape {v_in.shape}")
     if not np.isfinite(v_in).all():
         raise ValueError("vertices contain NaN or infinity")
-    rot = _axis_frame(up)
+    conventional = template.kind == "biped" and up.strip().lower() in ("y", "+y", "z", "+z")
+    if forward is None and not conventional:
+        forward = detect_forward(v_in, up, template.kind)
+    rot = _axis_frame(up, forward)
     v = v_in @ rot.T
     lo, hi = v.min(axis=0), v.max(axis=0)
     tlo, thi = _template_extent(template)

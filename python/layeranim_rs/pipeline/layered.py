@@ -97,11 +97,18 @@ class LayeredModel:
 
 @dataclass
 class BuildReport:
-    """Timings and reports of :func:`build`."""
+    """Timings, reports and warnings of :func:`build`."""
 
     seconds: dict[str, float] = field(default_factory=dict)
     fit: FitReport | None = None
     fitted: Template | None = None
+    auto: Any = None  # AutoSkeletonReport when the skeleton was made automatically
+    control: Any = None  # ControlReport when the control model was generated from the scan
+    # joints outside the high-res mesh → their distance to its surface
+    joints_outside: dict[str, float] = field(default_factory=dict)
+    # scan vertices → control surface: mean and largest distance (mesh units)
+    control_distance: tuple[float, float] = (0.0, 0.0)
+    warnings: list[str] = field(default_factory=list)
 
 
 def build(
@@ -114,32 +121,89 @@ def build(
     deformer: str = "joint_plane",
     texture: Any = None,
     log: Callable[[str], None] | None = None,
+    forward: str | None = None,
+    joints: int | None = None,
+    joint_spacing: float | None = None,
+    root: Any = None,
 ) -> tuple[LayeredModel, BuildReport]:
     """Build a layered model from a high-res mesh.
 
-    Either ``library`` names a generic model ("biped", "quadruped", "chain"), whose
-    skeleton is placed automatically inside ``highres`` and whose control model is
-    generated to the scan's proportions; or ``control`` and ``skeleton`` are given.
+    - ``skeleton="auto"``: an automatic skeleton from the scan's curve skeleton
+      (:func:`~layeranim_rs.pipeline.autoskel.auto_skeleton` with ``joints``,
+      ``joint_spacing``, ``root``);
+    - ``skeleton`` a :class:`~layeranim_rs.Skeleton`: used as it is;
+    - neither: ``library`` names a generic model ("biped", "quadruped", "chain") fitted
+      inside the scan (standing on ``up``, facing ``forward``), whose control model is
+      generated from the fitted template's capsules.
+
+    Without ``control``, a skeleton that is not a library fit gets a control model
+    generated from the scan itself (:func:`~layeranim_rs.pipeline.control.generate_control`,
+    ``control_faces`` faces). The report warns when joints lie outside the scan and
+    when the control model is far from it, and states the distances.
     """
+    from layeranim_rs.pipeline.autoskel import auto_skeleton, joints_outside
+    from layeranim_rs.pipeline.control import generate_control, surface_distances
+
     say = log or (lambda _m: None)
     if deformer not in DEFORMERS:
         raise ValueError(f"unknown deformer {deformer!r}; known: {', '.join(DEFORMERS)}")
     rep = BuildReport()
     t0 = time.perf_counter()
-    if control is None or skeleton is None:
-        if control is not None or skeleton is not None:
-            raise ValueError("give both a control model and a skeleton, or neither")
+    diag = float(highres.diagonal())
+    if isinstance(skeleton, str):
+        if skeleton != "auto":
+            raise ValueError(f"skeleton must be a Skeleton or 'auto', got {skeleton!r}")
+        skeleton, rep.auto = auto_skeleton(highres, joints=joints, spacing=joint_spacing, root=root)
+        rep.seconds["automatic skeleton"] = time.perf_counter() - t0
+        say(f"automatic skeleton: {len(skeleton.names)} joints; {rep.auto.summary()}")
+    if skeleton is None:
+        if control is not None:
+            raise ValueError("a control model needs its skeleton (give skeleton=, or 'auto')")
         if library is None:
-            raise ValueError("give a library model name or a control model and skeleton")
-        fitted, fit = fit_template(template(library), highres.vertices, up=up)
+            raise ValueError("give a library model name, a skeleton or skeleton='auto'")
+        fitted, fit = fit_template(template(library), highres.vertices, up=up, forward=forward)
         rep.fit, rep.fitted = fit, fitted
         rep.seconds["fit skeleton"] = time.perf_counter() - t0
         say(f"fitted the {library} skeleton: {fit.summary()}")
+        sc = np.asarray(fit.scale)
+        if float(sc.max() / max(sc.min(), 1e-12)) > 1.6:
+            rep.warnings.append(
+                f"the {library} template had to be stretched unevenly to the scan (scale x, y, z "
+                f"= {sc[0]:.2f}, {sc[1]:.2f}, {sc[2]:.2f}): its proportions disagree with the "
+                "scan; check --up/--forward or use --skeleton auto"
+            )
         t1 = time.perf_counter()
         skeleton = template_skeleton(fitted)
         control = control_model(fitted, target_faces=control_faces)
         rep.seconds["control model"] = time.perf_counter() - t1
         say(f"generated the control model: {control.n_vertices} vertices, {control.n_faces} faces")
+    elif control is None:
+        t1 = time.perf_counter()
+        control, rep.control = generate_control(highres, target_faces=control_faces)
+        rep.seconds["control model"] = time.perf_counter() - t1
+        say(f"control model from the scan: {rep.control.summary()}")
+        rep.warnings.extend(rep.control.warnings)
+    rep.joints_outside = joints_outside(highres, skeleton.rest_positions(), list(skeleton.names))
+    if rep.joints_outside:
+        worst = max(rep.joints_outside, key=lambda n: rep.joints_outside[n])
+        rep.warnings.append(
+            f"{len(rep.joints_outside)} joint(s) lie outside the scan, the farthest {worst} by "
+            f"{rep.joints_outside[worst]:.4g} ({100 * rep.joints_outside[worst] / diag:.1f} % of "
+            "the diagonal): correct them with 'layeranim fit'"
+        )
+    rep.control_distance = (
+        (rep.control.distance_mean, rep.control.distance_max)
+        if rep.control is not None
+        else surface_distances(highres, control)
+    )
+    mean_d, max_d = rep.control_distance
+    if rep.control is None and (mean_d > 0.03 * diag or max_d > 0.15 * diag):
+        rep.warnings.append(
+            f"the control model is far from the scan: scan vertices lie {mean_d:.4g} from it on "
+            f"average and up to {max_d:.4g} ({100 * max_d / diag:.1f} % of the diagonal)"
+        )
+    for w in rep.warnings:
+        say(f"WARNING: {w}")
     t2 = time.perf_counter()
     kb = la.SkeletonBinding.bind(control, skeleton)
     rep.seconds["bind control → skeleton"] = time.perf_counter() - t2
@@ -154,7 +218,12 @@ def build(
         surface_binding=sb,
         deformer=deformer,
         texture=texture,
-        provenance={"library": library if rep.fitted is not None else None, "up": up},
+        provenance={
+            "library": library if rep.fitted is not None else None,
+            "up": up,
+            "skeleton": "auto" if rep.auto is not None else None,
+            "control": "generated" if rep.control is not None else None,
+        },
     )
     return model, rep
 

@@ -310,3 +310,38 @@ def demo_subject() -> tuple[TriMesh, Template]:
         radii[t.index(n)] *= 1.12
     subject = t.with_positions(pos, radii)
     return body_mesh(subject, spacing=0.007, relief=(0.0025, 70.0)), subject
+
+
+def animal() -> Template:
+    """A procedurally made four-legged animal lying along +x (head at +x, y up): a
+    body, a raised neck and head, a drooping tail and four legs with feet, limbs well
+    apart so a coarse control model keeps them separate. The ground-truth skeleton of
+    the quadruped demo and tests (the hip and shoulder joints sit inside the body)."""
+    j: list[Joint] = [
+        ("Hips", None, (0.0, 0.56, 0.0), (0.0, 0.0)),
+        ("Spine", "Hips", (0.3, 0.01, 0.0), (0.14, 0.135)),
+        ("Chest", "Spine", (0.3, 0.0, 0.0), (0.135, 0.14)),
+        ("Neck", "Chest", (0.14, 0.16, 0.0), (0.09, 0.065)),
+        ("Head", "Neck", (0.1, 0.08, 0.0), (0.07, 0.085)),
+        ("Head_end", "Head", (0.17, -0.05, 0.0), (0.075, 0.045)),
+        ("Tail", "Hips", (-0.16, 0.0, 0.0), (0.05, 0.04)),
+        ("Tail1", "Tail", (-0.16, -0.08, 0.0), (0.04, 0.03)),
+        ("Tail_end", "Tail1", (-0.14, -0.1, 0.0), (0.03, 0.02)),
+    ]
+    for side, z in (("Left", 0.14), ("Right", -0.14)):
+        for part, root, x in (("Hind", "Hips", 0.0), ("Front", "Chest", 0.0)):
+            j += [
+                (f"{side}{part}Leg", root, (x, -0.08, z), (0.07, 0.06)),
+                (f"{side}{part}Leg1", f"{side}{part}Leg", (0.02, -0.22, 0.0), (0.055, 0.045)),
+                (f"{side}{part}Foot", f"{side}{part}Leg1", (-0.02, -0.2, 0.0), (0.042, 0.036)),
+                (f"{side}{part}Foot_end", f"{side}{part}Foot", (0.08, -0.01, 0.0), (0.034, 0.03)),
+            ]
+    hidden = tuple(f"{s}{p}Leg" for s in ("Left", "Right") for p in ("Hind", "Front"))
+    return _build("quadruped", j, hidden=hidden)
+
+
+def animal_subject(spacing: float = 0.008) -> tuple[TriMesh, Template]:
+    """The quadruped demo's subject: :func:`animal` as a closed surface with
+    millimetre relief. Returns the surface and its (ground-truth) skeleton."""
+    t = animal()
+    return body_mesh(t, spacing=spacing, relief=(0.002, 60.0), blend=0.04), t

@@ -380,21 +380,36 @@ impl PyFusion {
     }
 }
 
-/// decimate_mesh(mesh, target_faces=None, max_error=None) -> (TriMesh, dict)
+/// decimate_mesh(mesh, target_faces=None, max_error=None, boundary="lock") -> (TriMesh, dict)
 ///
-/// Quadric-error decimation (SPEC §3 step 5); the dict reports faces_before,
-/// faces_after, collapses, max_error (rms plane distance) and locked_vertices.
+/// Quadric-error decimation (SPEC §3 step 5); boundary "lock" keeps open boundaries
+/// exactly, "free" lets them collapse too. The dict reports faces_before,
+/// faces_after, collapses, max_error (rms plane distance), locked_vertices,
+/// boundary_vertices, non_manifold_vertices, seam_vertices, the collapses refused by
+/// the link condition (refused_link), by flips (refused_flip) and by locked ends
+/// (refused_locked), and why it stopped (stop: "target", "max_error", "no_collapse").
 #[pyfunction]
-#[pyo3(signature = (mesh, target_faces=None, max_error=None))]
+#[pyo3(signature = (mesh, target_faces=None, max_error=None, boundary="lock"))]
 pub fn decimate_mesh<'py>(
     py: Python<'py>,
     mesh: &PyTriMesh,
     target_faces: Option<usize>,
     max_error: Option<f64>,
+    boundary: &str,
 ) -> PyResult<(PyTriMesh, Bound<'py, PyDict>)> {
+    use crate::simplify::Boundary;
+    let mode = match boundary {
+        "lock" => Boundary::Lock,
+        "free" => Boundary::Free,
+        other => {
+            return Err(pyo3::exceptions::PyValueError::new_err(format!(
+                "boundary must be 'lock' or 'free', got {other:?}"
+            )))
+        }
+    };
     let m = mesh.inner.clone();
     let (out, rep) = run(py, move || {
-        crate::simplify::decimate(&m, target_faces, max_error)
+        crate::simplify::decimate_with(&m, target_faces, max_error, mode)
     })?;
     let d = PyDict::new(py);
     d.set_item("faces_before", rep.faces_before)?;
@@ -402,5 +417,12 @@ pub fn decimate_mesh<'py>(
     d.set_item("collapses", rep.collapses)?;
     d.set_item("max_error", rep.max_error)?;
     d.set_item("locked_vertices", rep.locked_vertices)?;
+    d.set_item("boundary_vertices", rep.boundary_vertices)?;
+    d.set_item("non_manifold_vertices", rep.non_manifold_vertices)?;
+    d.set_item("seam_vertices", rep.seam_vertices)?;
+    d.set_item("refused_link", rep.refused_link)?;
+    d.set_item("refused_flip", rep.refused_flip)?;
+    d.set_item("refused_locked", rep.refused_locked)?;
+    d.set_item("stop", rep.stop.name())?;
     Ok((PyTriMesh::wrap(out), d))
 }

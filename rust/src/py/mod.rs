@@ -60,6 +60,8 @@ mod _core {
         m.add_function(wrap_pyfunction!(super::skeleton::sample_rotation_track, m)?)?;
         m.add_function(wrap_pyfunction!(super::skeleton::sample_vector_track, m)?)?;
         m.add_function(wrap_pyfunction!(super::skeleton::retarget_clip, m)?)?;
+        m.add_function(wrap_pyfunction!(super::skeleton::reeb_graph, m)?)?;
+        m.add_function(wrap_pyfunction!(super::spatial::winding_numbers, m)?)?;
         Ok(())
     }
 }

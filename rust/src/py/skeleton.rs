@@ -550,3 +550,32 @@ pub fn retarget_clip<'py>(
         to_nd(py, out.root_translations().to_vec(), &[f])?,
     ))
 }
+
+/// reeb_graph(mesh, band, source=None) -> dict: the Reeb graph of the edge distance
+/// from `source` (default: an extremity of the largest piece), cut in bands of width
+/// `band`. Keys: source, distance (V,), node_of (V,) uint32 (2^32-1: unreached),
+/// centroids (N, 3), levels (N,), areas (N,), radii (N,), edges (E, 2) uint32.
+#[pyfunction]
+#[pyo3(signature = (mesh, band, source=None))]
+pub fn reeb_graph<'py>(
+    py: Python<'py>,
+    mesh: &super::mesh::PyTriMesh,
+    band: f64,
+    source: Option<u32>,
+) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
+    use super::arrays::{rows_to_py, vec_to_py};
+    let m = mesh.inner.clone();
+    let g = super::detach::run(py, move || {
+        crate::skeleton::reeb_graph(m.vertices(), m.faces(), band, source)
+    })?;
+    let d = pyo3::types::PyDict::new(py);
+    d.set_item("source", g.source)?;
+    d.set_item("distance", vec_to_py(py, g.distance))?;
+    d.set_item("node_of", vec_to_py(py, g.node_of))?;
+    d.set_item("centroids", rows_to_py(py, g.centroids))?;
+    d.set_item("levels", vec_to_py(py, g.levels))?;
+    d.set_item("areas", vec_to_py(py, g.areas))?;
+    d.set_item("radii", vec_to_py(py, g.radii))?;
+    d.set_item("edges", rows_to_py(py, g.edges))?;
+    Ok(d)
+}

@@ -118,3 +118,24 @@ impl PyAabbTree {
         ))
     }
 }
+
+/// winding_numbers(mesh, points) -> (n,) float64: the generalised winding number of
+/// the mesh at each point (1 inside a closed outward surface, 0 outside, in between
+/// near holes; inside when > 0.5).
+#[pyfunction]
+pub fn winding_numbers<'py>(
+    py: Python<'py>,
+    mesh: &PyTriMesh,
+    points: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let pts = f64_rows::<3>(points, "points")?;
+    let m = mesh.inner.clone();
+    let w = run(py, move || {
+        Ok(crate::geometry::winding::winding_numbers(
+            m.vertices(),
+            m.faces(),
+            &pts,
+        ))
+    })?;
+    Ok(vec_to_py(py, w))
+}

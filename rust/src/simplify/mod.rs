@@ -3,4 +3,4 @@
 
 pub mod quadric;
 
-pub use quadric::{decimate, DecimateReport};
+pub use quadric::{decimate, decimate_with, Boundary, DecimateReport, Stop};

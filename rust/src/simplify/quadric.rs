@@ -9,8 +9,13 @@
 //! taken cheapest first by the error `sqrt(vᵀQv / A)` — the area-weighted rms
 //! distance of the new vertex to the planes of the original faces it stands for.
 //!
-//! Kept invariants: vertices on open boundaries and on non-manifold edges never move
-//! (boundaries are kept exactly); when the mesh has texture coordinates, vertices on
+//! Kept invariants: vertices on non-manifold edges never move; vertices on open
+//! boundaries never move either (boundaries are kept exactly) unless the boundary is
+//! freed ([`Boundary::Free`]): then boundary edges collapse too, each carrying the
+//! quadric of the plane through it perpendicular to its face (weighted by ten times
+//! its squared length, so the outline keeps its shape), an interior edge whose two
+//! ends lie on a boundary is refused (it would pinch the surface), and a boundary edge
+//! obeys the link condition with one shared neighbour; when the mesh has texture coordinates, vertices on
 //! UV seams (several UV indices) never move and the UV of a merged vertex is
 //! interpolated along the collapsed edge; a collapse must satisfy the link condition
 //! (the two end points share exactly the two opposite vertices of the edge, so a
@@ -37,6 +42,60 @@ pub struct DecimateReport {
     pub max_error: f64,
     /// vertices that were kept fixed (boundary, non-manifold or UV seam)
     pub locked_vertices: usize,
+    /// vertices on an open boundary (locked unless the boundary is free)
+    pub boundary_vertices: usize,
+    /// vertices on an edge with more than two faces (always locked)
+    pub non_manifold_vertices: usize,
+    /// vertices on a UV seam (always locked)
+    pub seam_vertices: usize,
+    /// collapses refused because the link condition failed (would make the mesh non-manifold)
+    pub refused_link: usize,
+    /// collapses refused because a face would flip or degenerate
+    pub refused_flip: usize,
+    /// collapses refused because both ends were locked, or an interior edge joined two
+    /// boundary vertices
+    pub refused_locked: usize,
+    /// why it stopped
+    pub stop: Stop,
+}
+
+/// Why [`decimate`] stopped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Stop {
+    /// the face count reached the target
+    #[default]
+    Target,
+    /// the next collapse would have exceeded the error bound
+    MaxError,
+    /// no edge left could be collapsed (locked, link condition or flips)
+    NoCollapse,
+}
+
+impl Stop {
+    /// `"target"`, `"max_error"` or `"no_collapse"`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Stop::Target => "target",
+            Stop::MaxError => "max_error",
+            Stop::NoCollapse => "no_collapse",
+        }
+    }
+}
+
+/// What open boundaries do during [`decimate_with`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Boundary {
+    /// boundary vertices never move (the outline is kept exactly)
+    #[default]
+    Lock,
+    /// boundary edges collapse too, held to their outline by boundary quadrics
+    Free,
+}
+
+enum Refusal {
+    Link,
+    Flip,
+    Locked,
 }
 
 #[derive(Clone, Copy, Default)]
@@ -204,6 +263,7 @@ struct State {
     vfaces: Vec<Vec<u32>>,
     quad: Vec<Quadric>,
     locked: Vec<bool>,
+    boundary: Vec<bool>,
     version: Vec<u32>,
     uv_of: Option<Vec<u32>>, // per vertex its single UV index, u32::MAX on a seam
     uvs: Vec<[f32; 2]>,
@@ -295,7 +355,7 @@ impl State {
         p: DVec3,
         na: &mut Vec<u32>,
         nb: &mut Vec<u32>,
-    ) -> Option<u32> {
+    ) -> std::result::Result<u32, Refusal> {
         let (keep, gone) = if self.locked[a as usize] {
             (a, b)
         } else if self.locked[b as usize] {
@@ -308,15 +368,19 @@ impl State {
             .copied()
             .filter(|&f| self.faces[f as usize].contains(&gone))
             .collect();
-        if shared.len() != 2 {
-            return None;
+        let on_boundary = self.boundary[keep as usize] && self.boundary[gone as usize];
+        match shared.len() {
+            2 if on_boundary => return Err(Refusal::Locked), // would pinch
+            2 => {}
+            1 if on_boundary => {}
+            _ => return Err(Refusal::Link),
         }
-        // link condition
+        // link condition: the ends share exactly the opposite vertices of the edge
         self.neighbours(keep, na);
         self.neighbours(gone, nb);
         let common = na.iter().filter(|u| nb.binary_search(u).is_ok()).count();
-        if common != 2 {
-            return None;
+        if common != shared.len() {
+            return Err(Refusal::Link);
         }
         // no flipped or collapsed face
         for &v in &[keep, gone] {
@@ -332,7 +396,7 @@ impl State {
                 if n1.dot(n0) <= 0.25 * n0.length() * n1.length()
                     || n1.length_squared() <= 1e-12 * n0.length_squared()
                 {
-                    return None;
+                    return Err(Refusal::Flip);
                 }
             }
         }
@@ -384,17 +448,30 @@ impl State {
         self.version[keep as usize] += 1;
         self.version[gone as usize] += 1;
         self.locked[gone as usize] = true; // dead
-        Some(keep)
+        self.boundary[keep as usize] |= self.boundary[gone as usize];
+        Ok(keep)
     }
 }
 
 /// Decimate `mesh` to at most `target_faces` faces, stopping before any collapse whose
-/// error would exceed `max_error` (at least one of the two must be given).
+/// error would exceed `max_error` (at least one of the two must be given); open
+/// boundaries are kept.
 pub fn decimate(
     mesh: &TriMesh,
     target_faces: Option<usize>,
     max_error: Option<f64>,
 ) -> Result<(TriMesh, DecimateReport)> {
+    decimate_with(mesh, target_faces, max_error, Boundary::Lock)
+}
+
+/// [`decimate`] with a choice of what open boundaries do.
+pub fn decimate_with(
+    mesh: &TriMesh,
+    target_faces: Option<usize>,
+    max_error: Option<f64>,
+    boundary_mode: Boundary,
+) -> Result<(TriMesh, DecimateReport)> {
+    let free = boundary_mode == Boundary::Free;
     if target_faces.is_none() && max_error.is_none() {
         return Err(Error::invalid(
             "decimate needs a target face count, an error bound, or both",
@@ -440,7 +517,10 @@ pub fn decimate(
         .collect();
     keys.sort_unstable();
     let mut locked = vec![false; nv];
+    let mut boundary = vec![false; nv];
+    let mut non_manifold = vec![false; nv];
     let mut edges = Vec::new();
+    let mut boundary_edges = Vec::new();
     let mut i = 0;
     while i < keys.len() {
         let mut j = i + 1;
@@ -448,13 +528,48 @@ pub fn decimate(
             j += 1;
         }
         let (a, b) = ((keys[i] >> 32) as u32, keys[i] as u32);
-        if j - i != 2 {
-            locked[a as usize] = true;
-            locked[b as usize] = true;
+        if j - i == 1 {
+            boundary[a as usize] = true;
+            boundary[b as usize] = true;
+            if a != b {
+                boundary_edges.push((a, b));
+            }
+        } else if j - i != 2 {
+            non_manifold[a as usize] = true;
+            non_manifold[b as usize] = true;
         } else if a != b {
             edges.push((a, b));
         }
         i = j;
+    }
+    for v in 0..nv {
+        locked[v] = non_manifold[v] || (boundary[v] && !free);
+    }
+    if free {
+        // boundary quadrics: the plane through each boundary edge perpendicular to its
+        // face, so the outline is kept in shape (it carries no area of its own)
+        for f in &faces {
+            for k in 0..3 {
+                let (a, b) = (f[k], f[(k + 1) % 3]);
+                let key = (a.min(b), a.max(b));
+                if boundary_edges.binary_search(&key).is_err() {
+                    continue;
+                }
+                let (pa, pb, pc) = (pos[a as usize], pos[b as usize], pos[f[(k + 2) % 3] as usize]);
+                let e = pb - pa;
+                let m = e.cross((pb - pa).cross(pc - pa));
+                let l = m.length();
+                if l > 0.0 && l.is_finite() {
+                    let mm = m / l;
+                    let q = Quadric::plane(mm, -mm.dot(pa), 10.0 * e.length_squared());
+                    let q = Quadric(q.0, 0.0);
+                    quad[a as usize] = quad[a as usize].add(&q);
+                    quad[b as usize] = quad[b as usize].add(&q);
+                }
+            }
+        }
+        edges.extend(boundary_edges.iter().copied());
+        edges.sort_unstable();
     }
     let (uv_of, uvs, uv_faces) = match (mesh.uvs(), mesh.uv_faces()) {
         (Some(uvs), Some(uvf)) => {
@@ -487,9 +602,11 @@ pub fn decimate(
         }
         _ => (None, Vec::new(), None),
     };
-    let locked_vertices = (0..nv)
-        .filter(|&v| locked[v] || uv_of.as_ref().is_some_and(|u| u[v] == u32::MAX))
-        .count();
+    let seam = |v: usize| uv_of.as_ref().is_some_and(|u| u[v] == u32::MAX);
+    let locked_vertices = (0..nv).filter(|&v| locked[v] || seam(v)).count();
+    let seam_vertices = (0..nv).filter(|&v| seam(v)).count();
+    let boundary_vertices = boundary.iter().filter(|&&b| b).count();
+    let non_manifold_vertices = non_manifold.iter().filter(|&&b| b).count();
     let mut st = State {
         pos,
         alive: vec![true; faces.len()],
@@ -497,32 +614,56 @@ pub fn decimate(
         vfaces,
         quad,
         locked,
+        boundary: if free { boundary } else { vec![false; nv] },
         version: vec![0; nv],
         uv_of,
         uvs,
         uv_faces,
     };
-    let mut heap = Heap4::from_vec(edges.iter().filter_map(|&(a, b)| st.entry(a, b)).collect());
+    let entries: Vec<Entry> = edges.iter().filter_map(|&(a, b)| st.entry(a, b)).collect();
+    let never = edges.len() - entries.len();
+    let mut heap = Heap4::from_vec(entries);
     let mut n_faces = st.faces.len();
     let mut report = DecimateReport {
         faces_before: n_faces,
         locked_vertices,
+        boundary_vertices,
+        non_manifold_vertices,
+        seam_vertices,
+        refused_locked: never,
+        stop: Stop::NoCollapse,
         ..Default::default()
     };
     let (mut na, mut nb) = (Vec::new(), Vec::new());
-    while n_faces > target.max(4) {
+    loop {
+        if n_faces <= target.max(4) {
+            report.stop = Stop::Target;
+            break;
+        }
         let Some(e) = heap.pop() else { break };
         if st.version[e.a as usize] != e.va || st.version[e.b as usize] != e.vb {
             continue;
         }
         if max_error.is_some_and(|m| e.err > m) {
+            report.stop = Stop::MaxError;
             break;
         }
         let (p, err) = st.placement(e.a, e.b);
-        let Some(keep) = st.collapse(e.a, e.b, p, &mut na, &mut nb) else {
-            continue;
+        let before = st.vfaces[e.a as usize].len() + st.vfaces[e.b as usize].len();
+        let keep = match st.collapse(e.a, e.b, p, &mut na, &mut nb) {
+            Ok(k) => k,
+            Err(r) => {
+                match r {
+                    Refusal::Link => report.refused_link += 1,
+                    Refusal::Flip => report.refused_flip += 1,
+                    Refusal::Locked => report.refused_locked += 1,
+                }
+                continue;
+            }
         };
-        n_faces -= 2;
+        // the faces the collapse removed: those of both ends less those of the kept one
+        let removed = before - st.vfaces[keep as usize].len();
+        n_faces -= removed / 2;
         report.collapses += 1;
         report.max_error = report.max_error.max(err);
         let mut nbrs = Vec::new();

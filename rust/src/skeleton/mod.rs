@@ -79,6 +79,7 @@ mod ik;
 mod joint_plane;
 mod keyframes;
 mod pose;
+mod reeb;
 mod retarget;
 #[allow(clippy::module_inception)]
 mod skeleton;
@@ -88,5 +89,6 @@ pub use ik::{two_bone_ik, TwoBoneIk};
 pub use joint_plane::{fixed_perpendicular, Frame, FrameKey, FrameKind, JointFrames, JointPlanes};
 pub use keyframes::{sample_rotations, sample_vectors};
 pub use pose::{fk, fk_clip, fk_into, rest_world, skeleton_size, Clip, ClipWorld, Pose, WorldPose};
+pub use reeb::{reeb_graph, ReebGraph};
 pub use retarget::retarget;
 pub use skeleton::Skeleton;
