@@ -8,10 +8,10 @@ import sys
 
 import numpy as np
 import pytest
-import shapes
-from conftest import need
 
 import layeranim_rs as la
+import shapes
+from conftest import need
 from layeranim_rs._core import decimate_mesh
 
 

@@ -25,11 +25,22 @@ def register(sub: Any) -> None:
         help="output folder (default: layeranim-demo)",
     )
     p.add_argument("--fps", type=float, default=30.0, help="frame rate of the exports (30)")
+    p.add_argument(
+        "--subject",
+        default="biped",
+        choices=["biped", "quadruped"],
+        help="biped: the humanoid with the library skeleton and the CMU walk (default); "
+        "quadruped: a procedural animal with an automatic skeleton, a control model made "
+        "from its scan and a key-framed trot",
+    )
     p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from layeranim_rs.pipeline.demo import run_demo
+    from layeranim_rs.pipeline.demo import run_demo, run_quadruped_demo
 
-    run_demo(args.output, fps=args.fps)
+    if args.subject == "quadruped":
+        run_quadruped_demo(args.output, fps=args.fps)
+    else:
+        run_demo(args.output, fps=args.fps)
     return 0

@@ -167,3 +167,245 @@ def run_demo(
         "Mesh Cache modifier reading walk.pc2."
     )
     return summary
+
+
+def walk_keyframes(
+    skeleton: Any,
+    up: Any = (0.0, 1.0, 0.0),
+    forward: Any = (1.0, 0.0, 0.0),
+    period: float = 1.0,
+    cycles: int = 2,
+    swing_deg: float = 18.0,
+    knee_deg: float = 30.0,
+    fps: int = 30,
+) -> dict[str, Any]:
+    """A trot for any skeleton with four feet, as a key-frame JSON object (docs/
+    skeleton.md, ``layeranim.keyframes``): the four lowest ends are the feet; each leg
+    swings about the side axis at the first joint below its fork and bends at the next,
+    diagonal pairs in phase; the chain that ends farthest back wags; the root moves
+    forward by the stride. Eight keys per cycle, slerped between."""
+    from layeranim_rs.io import skeleton_json
+
+    up_v = np.asarray(up, np.float64)
+    fwd = np.asarray(forward, np.float64)
+    side = np.cross(fwd, up_v)  # rotating "down" about it by +θ swings forward
+    pos = skeleton.rest_positions()
+    names = list(skeleton.names)
+    n = len(names)
+    leaves = [i for i in range(n) if not skeleton.children(i)]
+    if len(leaves) < 4:
+        raise ValueError(f"a walk needs four feet; the skeleton has {len(leaves)} ends")
+    feet = sorted(leaves, key=lambda i: float(pos[i] @ up_v))[:4]
+
+    def chain_up(j: int) -> list[int]:
+        """From a foot up to (not including) the first joint with several children."""
+        out = [j]
+        while (
+            skeleton.parents[out[-1]] >= 0
+            and len(skeleton.children(skeleton.parents[out[-1]])) == 1
+        ):
+            out.append(skeleton.parents[out[-1]])
+        return out[::-1]  # top first
+
+    def quat(axis: Any, deg: float) -> list[float]:
+        a = np.radians(deg) / 2
+        x, y, z = np.asarray(axis) * np.sin(a)
+        return [float(x), float(y), float(z), float(np.cos(a))]
+
+    keys_per_cycle = 8
+    times = [period * k / keys_per_cycle for k in range(cycles * keys_per_cycle + 1)]
+    tracks: dict[str, Any] = {}
+    leg_length = 0.0
+    for foot in feet:
+        leg = chain_up(foot)
+        leg_length = max(leg_length, float(np.linalg.norm(pos[leg[0]] - pos[foot])))
+        front = float(pos[foot] @ fwd) > float(np.median([pos[f] @ fwd for f in feet]))
+        left = float(pos[foot] @ side) > float(np.median([pos[f] @ side for f in feet]))
+        phase = 0.0 if front == left else 0.5  # diagonal pairs together
+        hip, knee = leg[0], leg[1] if len(leg) > 2 else None
+        swing, bend = [], []
+        for t in times:
+            ph = 2 * np.pi * (t / period + phase)
+            swing.append(quat(side, swing_deg * np.sin(ph)))
+            # the knee folds while the leg swings forward (cos > 0), back for hind legs
+            fold = knee_deg * max(0.0, np.cos(ph)) * (1.0 if front else -1.0)
+            bend.append(quat(side, -fold))
+        tracks[names[hip]] = {"times": times, "rotations": swing}
+        if knee is not None:
+            tracks[names[knee]] = {"times": times, "rotations": bend}
+    # the tail: the end farthest back that is not a foot wags side to side
+    others = [i for i in leaves if i not in feet]
+    if others:
+        tail = min(others, key=lambda i: float(pos[i] @ fwd))
+        base = chain_up(tail)[0]
+        tracks[names[base]] = {
+            "times": times,
+            "rotations": [quat(up_v, 20.0 * np.sin(2 * np.pi * 2 * t / period)) for t in times],
+        }
+    stride = 2.0 * leg_length * np.sin(np.radians(swing_deg))
+    root0 = pos[skeleton.root]
+    bob = 0.02 * leg_length
+    root = {
+        "times": times,
+        "translations": [
+            (
+                root0 + fwd * stride * t / period + up_v * bob * np.cos(4 * np.pi * t / period)
+            ).tolist()
+            for t in times
+        ],
+    }
+    return {
+        "format": "layeranim.keyframes",
+        "version": 1,
+        "fps": fps,
+        "skeleton": skeleton_json.to_object(skeleton),
+        "root": root,
+        "tracks": tracks,
+    }
+
+
+def edge_stretch(rest: Any, faces: Any, moved: Any) -> float:
+    """The largest ratio of an edge's length to its rest length (either way)."""
+    f = np.asarray(faces, np.int64)
+    e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+    r = np.linalg.norm(rest[e[:, 0]] - rest[e[:, 1]], axis=1)
+    m = np.linalg.norm(moved[e[:, 0]] - moved[e[:, 1]], axis=1)
+    ok = r > 1e-9 * float(np.ptp(rest, axis=0).max())
+    ratio = m[ok] / r[ok]
+    return float(max(ratio.max(), 1.0 / max(ratio.min(), 1e-12)))
+
+
+def run_quadruped_demo(
+    out_dir: str | Path, log: Callable[[str], None] = print, fps: float = 30.0
+) -> dict[str, Any]:
+    """``layeranim demo --subject quadruped``: a procedurally made animal scanned,
+    fused, given an automatic skeleton and a control model generated from the scan,
+    bound, walked by a key-framed trot, exported and pictured."""
+    import layeranim_rs as la
+    from layeranim_rs.fusion import decimate, fuse
+    from layeranim_rs.motion import load_motion
+    from layeranim_rs.pipeline.animate import export_animation
+    from layeranim_rs.pipeline.bundle import save_bundle
+    from layeranim_rs.pipeline.layered import build, to_bundle
+    from layeranim_rs.pipeline.library import animal_subject
+    from layeranim_rs.render import control_triangle_colors, render_frames, render_mesh, save_png
+    from layeranim_rs.sensor.patches import sweep_patches
+    from layeranim_rs.sensor.simulator import simulate
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    timings: dict[str, float] = {}
+
+    @contextmanager
+    def step(name: str) -> Any:
+        t = time.perf_counter()
+        yield
+        timings[name] = time.perf_counter() - t
+        log(f"  {name:<34s} {timings[name]:6.2f} s")
+
+    log(f"layeranim demo --subject quadruped → {out}/")
+    with step("1. make the animal"):
+        subject, _truth = animal_subject()
+    log(f"     subject: {subject.n_vertices:,} vertices, {subject.n_faces:,} faces")
+    with step("2. scan it (simulated stripe sensor)"):
+        scan = simulate(subject, sweeps=32, stripes_per_sweep=120, points_per_stripe=256, seed=11)
+        patches = sweep_patches(scan.frames)
+    log(
+        f"     {scan.counts['valid']:,} points in {len(patches)} patches, "
+        f"σ = {scan.sigma * 1000:.2f} mm"
+    )
+    with step("3. fuse + optimise"):
+        fused = fuse([p.mesh for p in patches], voxel_size=0.006, sigma=scan.sigma)
+        highres = decimate(fused, target_faces=min(fused.n_faces, 60_000))
+    topo = fused.topology()
+    log(
+        f"     fused: {fused.n_faces:,} faces, {topo['components']} component(s), "
+        f"{len(topo['boundary_loops'])} boundary loop(s) → high-res {highres.n_faces:,} faces"
+    )
+    la.save_mesh(highres, out / "highres.ply")
+    with step("4. auto skeleton, control, bind"):
+        model, brep = build(
+            highres,
+            library=None,
+            skeleton="auto",
+            control_faces=1500,
+            log=lambda m: log("     " + m),
+        )
+    sb = model.reports()["surface_binding"]
+    log(
+        f"     {len(model.skeleton.names)} joints; control {model.control.n_faces} faces; "
+        f"high-res: {sb['inside']:,} inside normal volumes, {sb['fallback']} by fallback"
+    )
+    with step("5. key-frame a trot"):
+        keys = walk_keyframes(model.skeleton, fps=round(fps))
+        kpath = out / "trot.json"
+        kpath.write_text(json.dumps(keys, indent=1))
+        motion = load_motion(kpath)
+    log(f"     {motion.frames} frames at {motion.fps:.0f} fps → {kpath.name}")
+    with step("6. animate, check, export"):
+        worst, nan = 1.0, False
+        rest = np.asarray(model.highres.vertices, np.float64)
+        for _f, _c, h in model.animate(motion):
+            nan |= not bool(np.isfinite(h).all())
+            worst = max(worst, edge_stretch(rest, model.highres.faces, np.asarray(h, np.float64)))
+        frames = range(motion.frames)
+        pc2 = export_animation(model, motion, out / "trot.pc2", "pc2", frames, progress=False)
+        glb = export_animation(model, motion, out / "trot.glb", "glb", frames, progress=False)
+        save_bundle(to_bundle(model, {"demo": "quadruped"}), out / "model.lam")
+    log(f"     worst high-res edge stretch {worst:.3f}×, NaN: {nan}")
+    with step("7. pictures"):
+        sheet_range = range(0, motion.frames, max(1, motion.frames // 8))[:8]
+        verts, joints = [], []
+        for f, _c, h in model.animate(motion, sheet_range):
+            j = model.skeleton.fk(motion.pose(f))[0]
+            shift = np.array([j[0, 0] - model.skeleton.rest_positions()[0, 0], 0.0, 0.0])
+            verts.append(h - shift)
+            joints.append(j - shift)
+        sheet = render_frames(
+            model.highres,
+            verts,
+            joints,
+            model.skeleton,
+            labels=[f"frame {f}" for f in sheet_range],
+            view="front",
+            size=(320, 240),
+            columns=4,
+        )
+        save_png(sheet, out / "trot.png")
+        colours = control_triangle_colors(model.highres, model.surface_binding.faces)
+        render_mesh(
+            model.highres, out / "mapping.png", view="front", size=(640, 480), colors=colours
+        )
+        render_mesh(
+            model.control,
+            out / "control.png",
+            view=(35.0, 20.0),
+            size=(640, 480),
+            skeleton=model.skeleton,
+        )
+    total = sum(timings.values())
+    summary = {
+        "timings": timings,
+        "total_seconds": total,
+        "joints": len(model.skeleton.names),
+        "auto_skeleton": brep.auto.summary() if brep.auto else None,
+        "control": brep.control.summary() if brep.control else None,
+        "warnings": brep.warnings,
+        "worst_edge_stretch": worst,
+        "nan": nan,
+        "outputs": {
+            "high-res mesh": str(out / "highres.ply"),
+            "layered model": str(out / "model.lam"),
+            "key-frames": str(kpath),
+            "PC2 + rest OBJ": [str(p) for p in pc2],
+            "glTF": str(glb[0]),
+            "contact sheet": str(out / "trot.png"),
+            "mapping picture": str(out / "mapping.png"),
+            "control + skeleton": str(out / "control.png"),
+        },
+    }
+    (out / "demo.json").write_text(json.dumps(summary, indent=2, default=str))
+    log(f"done in {total:.1f} s. Outputs:")
+    for k, v in summary["outputs"].items():
+        log(f"  {k:<32s} {', '.join(v) if isinstance(v, list) else v}")
+    return summary
