@@ -176,7 +176,7 @@ def walk_keyframes(
     period: float = 1.0,
     cycles: int = 2,
     swing_deg: float = 18.0,
-    knee_deg: float = 30.0,
+    knee_deg: float = 15.0,
     fps: int = 30,
 ) -> dict[str, Any]:
     """A trot for any skeleton with four feet, as a key-frame JSON object (docs/
@@ -265,14 +265,16 @@ def walk_keyframes(
 
 
 def edge_stretch(rest: Any, faces: Any, moved: Any) -> float:
-    """The largest ratio of an edge's length to its rest length (either way)."""
+    """The largest ratio of an edge's length to its rest length (the stretch of
+    ``benchmarks.deform_quality``; the fold inside a bend compresses, which it leaves
+    out)."""
     f = np.asarray(faces, np.int64)
     e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
     r = np.linalg.norm(rest[e[:, 0]] - rest[e[:, 1]], axis=1)
     m = np.linalg.norm(moved[e[:, 0]] - moved[e[:, 1]], axis=1)
     ok = r > 1e-9 * float(np.ptp(rest, axis=0).max())
     ratio = m[ok] / r[ok]
-    return float(max(ratio.max(), 1.0 / max(ratio.min(), 1e-12)))
+    return float(ratio.max())
 
 
 def run_quadruped_demo(
