@@ -47,8 +47,18 @@ mod tests {
             .collect();
         // outward faces
         let f = vec![
-            [0, 2, 1], [1, 2, 3], [4, 5, 6], [5, 7, 6], [0, 1, 4], [1, 5, 4],
-            [2, 6, 3], [3, 6, 7], [0, 4, 2], [2, 4, 6], [1, 3, 5], [3, 7, 5],
+            [0, 2, 1],
+            [1, 2, 3],
+            [4, 5, 6],
+            [5, 7, 6],
+            [0, 1, 4],
+            [1, 5, 4],
+            [2, 6, 3],
+            [3, 6, 7],
+            [0, 4, 2],
+            [2, 4, 6],
+            [1, 3, 5],
+            [3, 7, 5],
         ];
         (v, f)
     }
@@ -61,7 +71,11 @@ mod tests {
         assert!(w[1].abs() < 1e-9, "{w:?}");
         assert!((w[2] - 1.0).abs() < 1e-9, "{w:?}");
         // remove the top face pair: the centre sees 5/6 of the sphere
-        let open: Vec<[u32; 3]> = f.iter().copied().filter(|t| !t.iter().all(|&i| i & 4 != 0)).collect();
+        let open: Vec<[u32; 3]> = f
+            .iter()
+            .copied()
+            .filter(|t| !t.iter().all(|&i| i & 4 != 0))
+            .collect();
         let w = winding_numbers(&v, &open, &[[0.5, 0.5, 0.5]]);
         assert!((w[0] - 5.0 / 6.0).abs() < 1e-9, "{w:?}");
     }

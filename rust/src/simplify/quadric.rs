@@ -555,7 +555,11 @@ pub fn decimate_with(
                 if boundary_edges.binary_search(&key).is_err() {
                     continue;
                 }
-                let (pa, pb, pc) = (pos[a as usize], pos[b as usize], pos[f[(k + 2) % 3] as usize]);
+                let (pa, pb, pc) = (
+                    pos[a as usize],
+                    pos[b as usize],
+                    pos[f[(k + 2) % 3] as usize],
+                );
                 let e = pb - pa;
                 let m = e.cross((pb - pa).cross(pc - pa));
                 let l = m.length();

@@ -86,7 +86,9 @@ pub fn reeb_graph(
             for &c in &comp {
                 size[c as usize] += 1;
             }
-            let big = (0..count).max_by_key(|&c| (size[c], usize::MAX - c)).unwrap_or(0);
+            let big = (0..count)
+                .max_by_key(|&c| (size[c], usize::MAX - c))
+                .unwrap_or(0);
             let mut member = vec![false; nv];
             for (f, &c) in faces.iter().zip(&comp) {
                 if c as usize == big {
@@ -116,7 +118,8 @@ pub fn reeb_graph(
                 })
                 .unwrap_or(0) as u32;
             let mut d = vec![f64::INFINITY; nv];
-            let reached = surface_distances(vertices, nbrs, [start], f64::INFINITY, |_| true, &mut d);
+            let reached =
+                surface_distances(vertices, nbrs, [start], f64::INFINITY, |_| true, &mut d);
             reached
                 .iter()
                 .copied()
@@ -125,7 +128,14 @@ pub fn reeb_graph(
         }
     };
     let mut distance = vec![f64::INFINITY; nv];
-    surface_distances(vertices, nbrs, [source], f64::INFINITY, |_| true, &mut distance);
+    surface_distances(
+        vertices,
+        nbrs,
+        [source],
+        f64::INFINITY,
+        |_| true,
+        &mut distance,
+    );
     let level = |v: usize| -> Option<u32> {
         let d = distance[v];
         d.is_finite().then(|| (d / band).floor() as u32)
@@ -249,7 +259,10 @@ mod tests {
         assert_eq!(deg.iter().filter(|&&d| d == 1).count(), 2, "two ends");
         assert!(deg.iter().all(|&d| d <= 2), "no branch: {deg:?}");
         for c in &g.centroids {
-            assert!((c[1].powi(2) + c[2].powi(2)).sqrt() < 0.03, "on the axis: {c:?}");
+            assert!(
+                (c[1].powi(2) + c[2].powi(2)).sqrt() < 0.03,
+                "on the axis: {c:?}"
+            );
         }
     }
 
