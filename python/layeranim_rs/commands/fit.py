@@ -37,7 +37,12 @@ def register(sub: Any) -> None:
         default="biped",
         help="library skeleton placed automatically when there is no --skeleton",
     )
-    p.add_argument("--up", choices=["x", "y", "z"], default="y", help="the scan's up axis")
+    p.add_argument(
+        "--up",
+        choices=["x", "y", "z", "-x", "-y", "-z"],
+        default="y",
+        help="the scan's up axis (the forward axis is detected)",
+    )
     p.add_argument(
         "-o",
         "--output",
