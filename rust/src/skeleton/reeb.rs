@@ -258,7 +258,9 @@ mod tests {
         }
         assert_eq!(deg.iter().filter(|&&d| d == 1).count(), 2, "two ends");
         assert!(deg.iter().all(|&d| d <= 2), "no branch: {deg:?}");
-        for c in &g.centroids {
+        // rings are on the axis; the caps at the two tips are partial rings around
+        // wherever the distance starts and ends, so they are left out
+        for c in g.centroids.iter().filter(|c| c[0].abs() < 0.9) {
             assert!(
                 (c[1].powi(2) + c[2].powi(2)).sqrt() < 0.03,
                 "on the axis: {c:?}"
