@@ -28,6 +28,7 @@ from layeranim_rs.fusion import decimate, fuse
 from layeranim_rs.io import load_mesh, load_skeleton, save_mesh, save_skeleton
 from layeranim_rs.mapping import load_binding, save_binding
 from layeranim_rs.motion import Motion, load_motion, save_motion
+from layeranim_rs.pipeline.autoskel import auto_skeleton
 from layeranim_rs.retarget import retarget
 from layeranim_rs.segments import save_segment_ply, segment_colours
 
@@ -46,6 +47,7 @@ __all__ = [
     "SurfaceBinding",
     "TriMesh",
     "__version__",
+    "auto_skeleton",
     "decimate",
     "euler_to_quat",
     "fuse",
