@@ -480,8 +480,9 @@ def test_conf_reader_and_quaternion_convention(tmp_path):
     for bad, msg in [
         ("bmesh a.ply 1 2 3 0 0 0\n", "needs a file name and 7 numbers"),
         ("bmesh a.ply 1 2 x 0 0 0 1\n", "expected a number"),
-        ("mesh a.ply\n", "expected 'camera' or 'bmesh'"),
-        ("camera 0 0 0 0 0 0 1\n", "no 'bmesh' line"),
+        ("mesh a.ply\n", "'mesh' needs a file name and 7 numbers"),
+        ("scan a.ply 0 0 0 0 0 0 1\n", "expected 'camera', 'bmesh' or 'mesh', got 'scan'"),
+        ("camera 0 0 0 0 0 0 1\n", "no 'bmesh' or 'mesh' line"),
         ("bmesh a.ply 0 0 0 0 0 0 0\n", "quaternion is zero"),
     ]:
         conf.write_text(bad)
@@ -541,6 +542,58 @@ def test_a_folder_with_a_conf_is_its_aligned_scan_set(tmp_path):
     empty.mkdir()
     with pytest.raises(ValueError, match=r"no mesh file .* and no \.conf"):
         list(iter_patches(empty))
+
+
+def test_stanford_conf_with_mesh_lines_and_a_missing_scan(shared_data, tmp_path, capsys):
+    # Stanford's own files (e.g. dragonStandRight.conf) write 'mesh' for 'bmesh' and
+    # list scans they do not distribute: the same alignment, a clear error, and
+    # --skip-missing / skip_missing=True to fuse the rest
+    from layeranim_rs.cli import main
+    from layeranim_rs.fusion import count_patches, iter_patches
+
+    conf = need(shared_data / "bunny_scans" / "bun.conf")
+    lines = [ln for ln in conf.read_text().splitlines() if ln.strip()]
+    scans = [ln.split() for ln in lines if ln.startswith("bmesh")][:3]
+    for w in scans:
+        (tmp_path / w[1]).symlink_to((conf.parent / w[1]).resolve())
+    body = [lines[0]] + ["mesh " + " ".join(w[1:]) for w in scans[:2]]
+    body += ["bmesh bun999.ply 0 0 0 0 0 0 1", "mesh " + " ".join(scans[2][1:])]
+    (tmp_path / "set.conf").write_text("\n".join(body) + "\n")
+    (tmp_path / "ref.conf").write_text(
+        "\n".join([lines[0]] + ["bmesh " + " ".join(w[1:]) for w in scans]) + "\n"
+    )
+    got = read_conf(tmp_path / "set.conf")
+    ref = read_conf(tmp_path / "ref.conf")
+    assert [s.path.name for s in got] == [w[1] for w in scans[:2]] + ["bun999.ply", scans[2][1]]
+    assert [s.quaternion for s in got if s.path.name != "bun999.ply"] == [
+        s.quaternion for s in ref
+    ]
+    # missing: an error naming the file and its line, raised before anything is read
+    with pytest.raises(FileNotFoundError, match=r"bun999\.ply \(line 4\).*--skip-missing"):
+        iter_patches(tmp_path / "set.conf")
+    with pytest.raises(FileNotFoundError, match=r"bun999\.ply.*skip_missing=True"):
+        la.fuse(tmp_path / "set.conf", voxel_size=0.003)
+    # skipped: the others fuse, exactly as the .conf without the missing line
+    assert count_patches(tmp_path / "set.conf", skip_missing=True) == 3
+    with pytest.warns(UserWarning, match=r"skipped: .*set\.conf: 1 scan file\(s\).*bun999\.ply"):
+        m = la.fuse(tmp_path / "set.conf", voxel_size=0.003, skip_missing=True)
+    want = la.fuse(tmp_path / "ref.conf", voxel_size=0.003)
+    np.testing.assert_array_equal(m.vertices, want.vertices)
+    np.testing.assert_array_equal(m.faces, want.faces)
+    # the folder as unpacked is the same scan set, with the same rule
+    with pytest.raises(FileNotFoundError, match="bun999"):
+        list(iter_patches(tmp_path))
+    # the command line: one line of error without the flag, a warning with it
+    out = tmp_path / "out.ply"
+    args = ["fuse", str(tmp_path / "set.conf"), "-o", str(out), "--voxel-size", "0.003"]
+    assert main([*args, "--quiet"]) == 1
+    err = capsys.readouterr().err
+    assert "bun999.ply" in err and "--skip-missing" in err and "Traceback" not in err
+    assert not out.exists()
+    assert main([*args, "--quiet", "--skip-missing"]) == 0
+    err = capsys.readouterr().err
+    assert "warning: skipped:" in err and "bun999.ply" in err
+    assert la.load_mesh(out).n_faces == want.n_faces
 
 
 def _ply_loader_available() -> bool:

@@ -24,18 +24,56 @@ PathLike = str | os.PathLike[str]
 
 
 def iter_patches(
-    inputs: PathLike | Sequence[PathLike], read_ahead: bool = True
+    inputs: PathLike | Sequence[PathLike], read_ahead: bool = True, skip_missing: bool = False
 ) -> Iterator[tuple[str, TriMesh]]:
     """Yield ``(name, mesh)`` for every patch named by ``inputs``: mesh files, folders
     of mesh files (sorted by name) and Stanford ``.conf`` scan sets (each scan moved
     into the world frame). A folder that holds a ``.conf`` is that scan set (see
     :func:`_folder`).
 
+    A scan a ``.conf`` lists that does not exist (Stanford's own sets list scans they
+    do not distribute) is a ``FileNotFoundError`` naming it, raised here, before any
+    patch is read; with ``skip_missing`` those scans are left out and one
+    ``UserWarning`` lists them.
+
     With ``read_ahead`` the next patch is read in a worker thread while the caller
     works on the current one (integration releases the GIL, so reading and fusing
     overlap); a reading error is raised at the patch it concerns, as without."""
-    it = _iter_patches(inputs)
+    _check_missing(inputs, skip_missing)
+    it = _iter_patches(inputs, skip_missing)
     return _read_ahead(it) if read_ahead else it
+
+
+def _confs(inputs: PathLike | Sequence[PathLike]) -> list[Path]:
+    """The ``.conf`` files ``inputs`` name, directly or as the scan set of a folder."""
+    items = [inputs] if isinstance(inputs, (str, os.PathLike)) else list(inputs)
+    out: list[Path] = []
+    for item in items:
+        p = Path(item)
+        if p.is_dir():
+            out += _folder(p, warn=False)[0]
+        elif p.suffix.lower() == ".conf":
+            out.append(p)
+    return out
+
+
+def _check_missing(inputs: PathLike | Sequence[PathLike], skip_missing: bool) -> int:
+    """Raise (or, with ``skip_missing``, warn once) for the scans the ``.conf`` inputs
+    list that do not exist; returns how many are skipped."""
+    import warnings
+
+    from layeranim_rs.io.conf import missing_message, missing_scans
+
+    lines = [missing_message(c, m) for c in _confs(inputs) if (m := missing_scans(c))]
+    if not lines:
+        return 0
+    if not skip_missing:
+        raise FileNotFoundError(
+            "; ".join(lines) + " — pass --skip-missing (fuse(skip_missing=True)) to fuse "
+            "the scans that are there"
+        )
+    warnings.warn("skipped: " + "; ".join(lines), stacklevel=3)
+    return len(lines)
 
 
 def _read_ahead(it: Iterator[Any], depth: int = 2) -> Iterator[Any]:
@@ -127,7 +165,9 @@ def _reported(
     return n
 
 
-def _iter_patches(inputs: PathLike | Sequence[PathLike]) -> Iterator[tuple[str, TriMesh]]:
+def _iter_patches(
+    inputs: PathLike | Sequence[PathLike], skip_missing: bool = False
+) -> Iterator[tuple[str, TriMesh]]:
     from layeranim_rs.io.conf import load_conf
     from layeranim_rs.io.registry import load_mesh
 
@@ -137,12 +177,12 @@ def _iter_patches(inputs: PathLike | Sequence[PathLike]) -> Iterator[tuple[str, 
         if p.is_dir():
             confs, files = _folder(p)
             for c in confs:
-                for scan, mesh in load_conf(c):
+                for scan, mesh in load_conf(c, skip_missing):
                     yield str(scan.path), mesh
             for f in files:
                 yield str(f), load_mesh(f)
         elif p.suffix.lower() == ".conf":
-            for scan, mesh in load_conf(p):
+            for scan, mesh in load_conf(p, skip_missing):
                 yield str(scan.path), mesh
         else:
             yield str(p), load_mesh(p)
@@ -181,9 +221,13 @@ def _folder(p: Path, warn: bool = True) -> tuple[list[Path], list[Path]]:
     return [], meshes
 
 
-def count_patches(inputs: PathLike | Sequence[PathLike]) -> int:
-    """How many patches :func:`iter_patches` will yield (without reading meshes)."""
+def count_patches(inputs: PathLike | Sequence[PathLike], skip_missing: bool = False) -> int:
+    """How many patches :func:`iter_patches` will yield (without reading meshes);
+    with ``skip_missing`` the scans whose files do not exist are not counted."""
     from layeranim_rs.io.conf import read_conf
+
+    def listed(c: Path) -> int:
+        return sum(1 for s in read_conf(c) if not skip_missing or s.path.is_file())
 
     items = [inputs] if isinstance(inputs, (str, os.PathLike)) else list(inputs)
     n = 0
@@ -191,9 +235,9 @@ def count_patches(inputs: PathLike | Sequence[PathLike]) -> int:
         p = Path(item)
         if p.is_dir():
             confs, files = _folder(p, warn=False)
-            n += sum(len(read_conf(c)) for c in confs) + len(files)
+            n += sum(listed(c) for c in confs) + len(files)
         elif p.suffix.lower() == ".conf":
-            n += len(read_conf(p))
+            n += listed(p)
         else:
             n += 1
     return n
@@ -211,6 +255,7 @@ def fuse(
     fill_pinholes: bool = True,
     max_hole_perimeter: float | None = None,
     max_memory: float | None = None,
+    skip_missing: bool = False,
 ) -> TriMesh:
     """Fuse overlapping patches into one mesh in one call.
 
@@ -224,6 +269,8 @@ def fuse(
     ``max_memory`` (bytes; default: what the system has available, ``inf``: no check)
     is passed to ``Fusion``: a patch that would not fit is refused before anything of
     it is allocated, and the error names the voxel size that would fit.
+    ``skip_missing``: scans a ``.conf`` lists whose files do not exist are left out
+    with a warning listing them (by default they are an error naming them).
     ``callback(i, report)`` is called after each patch.
     """
     vol = Fusion(
@@ -239,7 +286,7 @@ def fuse(
         and patches
         and all(isinstance(p, (str, os.PathLike)) for p in patches)
     ):
-        source = iter_patches(patches)  # type: ignore[arg-type]
+        source = iter_patches(patches, skip_missing=skip_missing)  # type: ignore[arg-type]
     else:
         source = ((f"patch {i}", p) for i, p in enumerate(patches))  # type: ignore[union-attr]
     n = integrate_patches(

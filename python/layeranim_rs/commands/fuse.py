@@ -88,6 +88,13 @@ def register(sub: Any) -> None:
         "check). Default: the memory the system has available, checked before each "
         "patch (Linux). The message says which voxel size would fit",
     )
+    p.add_argument(
+        "--skip-missing",
+        action="store_true",
+        help="fuse the scans of a .conf that are there, leaving out (with a warning that "
+        "lists them) those whose files do not exist; without it a missing scan is an "
+        "error naming it. Stanford's own .conf files list scans they do not distribute",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(run=run)
 
@@ -128,7 +135,16 @@ def run(args: argparse.Namespace) -> int:
         max_hole_perimeter=args.max_hole_perimeter,
         max_memory=args.max_memory,
     )
-    total = count_patches(args.inputs)
+    import warnings
+
+    # the patches are checked first: a missing scan fails (or, skipped, is listed)
+    # before anything is read or fused
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        patches = iter_patches(args.inputs, skip_missing=args.skip_missing)
+    for w in caught:
+        print(f"layeranim fuse: warning: {w.message}", file=sys.stderr)
+    total = count_patches(args.inputs, skip_missing=args.skip_missing)
     t0 = time.perf_counter()
     tris = 0
     with tqdm(total=total, unit="patch", disable=args.quiet) as bar:
@@ -139,7 +155,7 @@ def run(args: argparse.Namespace) -> int:
             tris += rep["triangles"]
             bar.update()
 
-        integrate_patches(vol, iter_patches(args.inputs), sigma=args.sigma, callback=done)
+        integrate_patches(vol, patches, sigma=args.sigma, callback=done)
     t1 = time.perf_counter()
     out = vol.extract_mesh(
         min_weight=args.min_weight,

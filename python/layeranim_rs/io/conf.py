@@ -4,6 +4,8 @@ Format, one record per line::
 
     camera tx ty tz qx qy qz qw          (the viewer's camera; ignored)
     bmesh FILE tx ty tz qx qy qz qw      (a scan and its rigid alignment)
+    mesh FILE tx ty tz qx qy qz qw       (the same: Stanford's own files, e.g.
+                                          dragonStandRight.conf, write 'mesh')
 
 Blank lines and lines starting with ``#`` are skipped. The quaternion is written
 scalar last. Convention (verified on the Stanford bunny, see
@@ -27,7 +29,7 @@ from layeranim_rs._core import FormatError, TriMesh
 
 @dataclass(frozen=True)
 class ConfScan:
-    """One ``bmesh`` line: the scan file (resolved against the .conf's folder), its
+    """One ``bmesh`` (or ``mesh``) line: the scan file (resolved against the .conf's folder), its
     translation ``t`` (3,) and quaternion ``q = (x, y, z, w)`` as written."""
 
     path: Path
@@ -87,11 +89,13 @@ def read_conf(path: str | os.PathLike[str]) -> list[ConfScan]:
                 )
             _numbers(words[1:], p, no)
             continue
-        if kind != "bmesh":
-            raise FormatError(f"{p}:{no}: expected 'camera' or 'bmesh', got {kind!r}")
+        # scanalyze writes 'bmesh' for its binary scans and 'mesh' for others; both
+        # name a scan file and its alignment in the same fields
+        if kind not in ("bmesh", "mesh"):
+            raise FormatError(f"{p}:{no}: expected 'camera', 'bmesh' or 'mesh', got {kind!r}")
         if len(words) != 9:
             raise FormatError(
-                f"{p}:{no}: 'bmesh' needs a file name and 7 numbers "
+                f"{p}:{no}: {kind!r} needs a file name and 7 numbers "
                 f"(tx ty tz qx qy qz qw), got {len(words) - 1} fields"
             )
         v = _numbers(words[2:], p, no)
@@ -106,7 +110,9 @@ def read_conf(path: str | os.PathLike[str]) -> list[ConfScan]:
             )
         )
     if not scans:
-        raise FormatError(f"{p}: no 'bmesh' line (a .conf lists its scans as 'bmesh FILE ...')")
+        raise FormatError(
+            f"{p}: no 'bmesh' or 'mesh' line (a .conf lists its scans as 'bmesh FILE ...')"
+        )
     return scans
 
 
@@ -123,14 +129,40 @@ def _numbers(words: list[str], p: Path, no: int) -> list[float]:
     return out
 
 
-def load_conf(path: str | os.PathLike[str]) -> Iterator[tuple[ConfScan, TriMesh]]:
-    """Yield ``(scan, mesh)`` for every ``bmesh`` line, the mesh read with
-    :func:`layeranim_rs.load_mesh` and moved into the world frame."""
+def missing_scans(path: str | os.PathLike[str]) -> list[ConfScan]:
+    """The scans a ``.conf`` lists whose files do not exist (Stanford's sets list
+    scans they do not distribute)."""
+    return [s for s in read_conf(path) if not s.path.is_file()]
+
+
+def missing_message(path: str | os.PathLike[str], missing: list[ConfScan]) -> str:
+    """One line naming the missing scans of ``path`` (file and .conf line)."""
+    names = ", ".join(f"{s.path.name} (line {s.line})" for s in missing[:5])
+    more = f" and {len(missing) - 5} more" if len(missing) > 5 else ""
+    return f"{path}: {len(missing)} scan file(s) it lists do not exist: {names}{more}"
+
+
+def load_conf(
+    path: str | os.PathLike[str], skip_missing: bool = False
+) -> Iterator[tuple[ConfScan, TriMesh]]:
+    """Yield ``(scan, mesh)`` for every ``bmesh``/``mesh`` line, the mesh read with
+    :func:`layeranim_rs.load_mesh` and moved into the world frame.
+
+    A scan file that does not exist is an error naming it, raised before any scan
+    is read; with ``skip_missing`` such scans are left out (the caller warns, see
+    :func:`layeranim_rs.fusion.iter_patches`)."""
     from layeranim_rs.io.registry import load_mesh
 
-    for scan in read_conf(path):
-        if not scan.path.exists():
-            raise FileNotFoundError(f"{path}:{scan.line}: scan file {scan.path} does not exist")
+    scans = read_conf(path)
+    missing = [s for s in scans if not s.path.is_file()]
+    if missing and not skip_missing:
+        raise FileNotFoundError(
+            missing_message(path, missing)
+            + "; pass skip_missing=True (CLI: --skip-missing) to fuse the others"
+        )
+    for scan in scans:
+        if scan in missing:
+            continue
         mesh = load_mesh(scan.path)
         world = scan.to_world(mesh.vertices).astype(np.float32)
         yield scan, mesh.with_vertices(np.ascontiguousarray(world))
