@@ -565,9 +565,7 @@ def test_stanford_conf_with_mesh_lines_and_a_missing_scan(shared_data, tmp_path,
     got = read_conf(tmp_path / "set.conf")
     ref = read_conf(tmp_path / "ref.conf")
     assert [s.path.name for s in got] == [w[1] for w in scans[:2]] + ["bun999.ply", scans[2][1]]
-    assert [s.quaternion for s in got if s.path.name != "bun999.ply"] == [
-        s.quaternion for s in ref
-    ]
+    assert [s.quaternion for s in got if s.path.name != "bun999.ply"] == [s.quaternion for s in ref]
     # missing: an error naming the file and its line, raised before anything is read
     with pytest.raises(FileNotFoundError, match=r"bun999\.ply \(line 4\).*--skip-missing"):
         iter_patches(tmp_path / "set.conf")
@@ -594,6 +592,66 @@ def test_stanford_conf_with_mesh_lines_and_a_missing_scan(shared_data, tmp_path,
     err = capsys.readouterr().err
     assert "warning: skipped:" in err and "bun999.ply" in err
     assert la.load_mesh(out).n_faces == want.n_faces
+
+
+def test_a_patch_wound_the_wrong_way_is_named_and_fixed(shared_data, tmp_path, capsys):
+    # one scan of the bunny with its faces reversed among correct ones: named in a
+    # warning, and fix_winding flips it back (the result is then the correct fusion)
+    from layeranim_rs.cli import main
+    from layeranim_rs.io.conf import load_conf
+    from layeranim_rs.winding import flipped
+
+    conf = need(shared_data / "bunny_scans" / "bun.conf")
+    scans = [m for s, m in load_conf(conf) if s.path.stem in ("bun000", "bun045", "bun315")]
+    h = 0.003
+    want = la.fuse(scans, voxel_size=h)
+    for bad in (0, 1):  # also the first patch: the consensus, not the order, decides
+        given = [flipped(m) if i == bad else m for i, m in enumerate(scans)]
+        with pytest.warns(UserWarning, match=rf"1 patch\(es\) wound the wrong way.*patch {bad}\)"):
+            la.fuse(given, voxel_size=h)
+        with pytest.warns(UserWarning, match="flipped them before fusing"):
+            got = la.fuse(given, voxel_size=h, fix_winding=True)
+        np.testing.assert_array_equal(got.faces, want.faces)
+        np.testing.assert_array_equal(got.vertices, want.vertices)
+    # the command line, from files
+    folder = tmp_path / "scans"
+    folder.mkdir()
+    for i, m in enumerate(scans):
+        la.save_mesh(flipped(m) if i == 2 else m, folder / f"scan{i}.ply")
+    out = tmp_path / "out.ply"
+    args = ["fuse", str(folder), "-o", str(out), "--voxel-size", str(h), "--quiet"]
+    assert main(args) == 0
+    assert "warning: 1 patch(es) wound the wrong way" in capsys.readouterr().err
+    assert main([*args, "--fix-winding"]) == 0
+    assert "scan2.ply); flipped them" in capsys.readouterr().err
+    assert la.load_mesh(out).n_faces == want.n_faces
+
+
+def test_a_thin_plate_seen_from_both_sides_is_not_taken_for_a_wrong_winding():
+    # the plate's far face has opposite normals too, but a thickness away
+    from layeranim_rs.winding import WindingCheck, flipped
+
+    made = views(sdf_plate, 40, 48, 1.0)
+    check = WindingCheck(H)
+    for i, p in enumerate(made):
+        check.add(f"v{i}", p)
+    assert check.wrong() == []
+
+    # a thinner plate (2 voxels) at finer voxels, d_max 5 voxels: still not flagged
+    def thin(p):
+        q = np.stack([np.maximum(np.hypot(p[..., 0], p[..., 1]) - 0.8, 0), p[..., 2]], -1)
+        return np.linalg.norm(q, axis=-1) - 0.02
+
+    check = WindingCheck(0.02)
+    made = views(thin, 30, 64, 1.0, sigma=0.002)
+    for i, p in enumerate(made):
+        check.add(f"v{i}", p)
+    assert check.wrong() == []
+    # while one flipped view of it is
+    check = WindingCheck(0.02)
+    for i, p in enumerate(made):
+        check.add(f"v{i}", flipped(p) if i == 7 else p)
+    assert check.wrong() == [7]
 
 
 def _ply_loader_available() -> bool:

@@ -256,6 +256,7 @@ def fuse(
     max_hole_perimeter: float | None = None,
     max_memory: float | None = None,
     skip_missing: bool = False,
+    fix_winding: bool = False,
 ) -> TriMesh:
     """Fuse overlapping patches into one mesh in one call.
 
@@ -271,8 +272,16 @@ def fuse(
     it is allocated, and the error names the voxel size that would fit.
     ``skip_missing``: scans a ``.conf`` lists whose files do not exist are left out
     with a warning listing them (by default they are an error naming them).
+    Patches wound the wrong way (normals into the object), found by the consensus
+    of the patches overlapping them (see :mod:`layeranim_rs.winding`), are named in a
+    warning after fusing; with ``fix_winding`` they are flipped before fusing (the
+    patches are then read twice: once to decide, once to fuse).
     ``callback(i, report)`` is called after each patch.
     """
+    import warnings
+
+    from layeranim_rs.winding import WindingCheck, flipped
+
     vol = Fusion(
         voxel_size,
         d_max=d_max,
@@ -280,15 +289,28 @@ def fuse(
         max_hole_perimeter=max_hole_perimeter,
         max_memory=max_memory,
     )
-    source: Iterable[tuple[str, Any]]
+    make: Callable[[], Iterable[tuple[str, Any]]]
     if isinstance(patches, (str, os.PathLike)) or (
         isinstance(patches, (list, tuple))
         and patches
         and all(isinstance(p, (str, os.PathLike)) for p in patches)
     ):
-        source = iter_patches(patches, skip_missing=skip_missing)  # type: ignore[arg-type]
+        paths: Any = patches
+        make = lambda: iter_patches(paths, skip_missing=skip_missing)  # noqa: E731
     else:
-        source = ((f"patch {i}", p) for i, p in enumerate(patches))  # type: ignore[union-attr]
+        given = list(patches) if fix_winding else patches  # type: ignore[arg-type]
+        make = lambda: ((f"patch {i}", p) for i, p in enumerate(given))  # noqa: E731
+    check = WindingCheck(voxel_size)
+    source: Iterable[tuple[str, Any]]
+    if fix_winding:
+        for _ in check.watch(make()):
+            pass
+        wrong = set(check.wrong())
+        if wrong:
+            warnings.warn(check.message(sorted(wrong), fixed=True), stacklevel=2)
+        source = ((name, flipped(p) if i in wrong else p) for i, (name, p) in enumerate(make()))
+    else:
+        source = check.watch(make())
     n = integrate_patches(
         vol,
         source,
@@ -297,6 +319,8 @@ def fuse(
     )
     if n == 0:
         raise ValueError("fuse: no patches were given")
+    if not fix_winding and (wrong_order := check.wrong()):
+        warnings.warn(check.message(wrong_order, fixed=False), stacklevel=2)
     return vol.extract_mesh(
         min_weight=min_weight, min_piece_faces=min_piece_faces, fill_pinholes=fill_pinholes
     )

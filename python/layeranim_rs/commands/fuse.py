@@ -13,6 +13,7 @@ from tqdm import tqdm
 from layeranim_rs._core import Fusion
 from layeranim_rs.fusion import count_patches, integrate_patches, iter_patches
 from layeranim_rs.io import save_mesh
+from layeranim_rs.winding import WindingCheck, flipped
 
 
 def register(sub: Any) -> None:
@@ -95,6 +96,14 @@ def register(sub: Any) -> None:
         "lists them) those whose files do not exist; without it a missing scan is an "
         "error naming it. Stanford's own .conf files list scans they do not distribute",
     )
+    p.add_argument(
+        "--fix-winding",
+        action="store_true",
+        help="flip the patches wound the wrong way (normals into the object), found by "
+        "the consensus of the patches overlapping them where the surfaces coincide (a "
+        "thin part's far face is not taken for one); the patches are read twice. "
+        "Without it such patches are only named in a warning",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(run=run)
 
@@ -145,6 +154,21 @@ def run(args: argparse.Namespace) -> int:
     for w in caught:
         print(f"layeranim fuse: warning: {w.message}", file=sys.stderr)
     total = count_patches(args.inputs, skip_missing=args.skip_missing)
+    check = WindingCheck(args.voxel_size)
+    source: Any
+    if args.fix_winding:
+        with tqdm(total=total, unit="patch", disable=args.quiet, desc="winding") as bar:
+            for _ in check.watch(patches):
+                bar.update()
+        wrong = set(check.wrong())
+        if wrong:
+            print(f"layeranim fuse: {check.message(sorted(wrong), fixed=True)}", file=sys.stderr)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # told once above
+            again = iter_patches(args.inputs, skip_missing=args.skip_missing)
+        source = ((n, flipped(m) if i in wrong else m) for i, (n, m) in enumerate(again))
+    else:
+        source = check.watch(patches)
     t0 = time.perf_counter()
     tris = 0
     with tqdm(total=total, unit="patch", disable=args.quiet) as bar:
@@ -155,7 +179,9 @@ def run(args: argparse.Namespace) -> int:
             tris += rep["triangles"]
             bar.update()
 
-        integrate_patches(vol, patches, sigma=args.sigma, callback=done)
+        integrate_patches(vol, source, sigma=args.sigma, callback=done)
+    if not args.fix_winding and (wrong_order := check.wrong()):
+        print(f"layeranim fuse: warning: {check.message(wrong_order, False)}", file=sys.stderr)
     t1 = time.perf_counter()
     out = vol.extract_mesh(
         min_weight=args.min_weight,
