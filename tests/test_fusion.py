@@ -121,6 +121,20 @@ def test_fused_shape_is_closed_and_accurate(fused, name):
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("name", ["sphere", "plate"])
+def test_closed_with_d_max_given_explicitly(name):
+    # d_max given (5 voxels: the plate, 0.2 thick, is thinner than 2·d_max), views of
+    # another seed than the fixture's: watertight, one piece, no non-manifold edge
+    sdf, n, half, n_views = SHAPES[name]
+    m = la.fuse(views(sdf, n_views, n, half, seed=11), H, sigma=SIGMA, d_max=5 * H)
+    check_closed(m)
+    err = sdf(m.vertices.astype(np.float64))
+    # measured: sphere 0.100 σ (a wider envelope averages a little more of the
+    # curvature than the default's 0.1 σ claim); the closed topology is the point here
+    assert float(np.sqrt(np.mean(err**2))) <= 0.15 * SIGMA
+
+
+@pytest.mark.slow
 def test_both_faces_of_the_thin_plate_survive(fused):
     v = fused["plate"].vertices.astype(np.float64)
     flat = np.hypot(v[:, 0], v[:, 1]) < 0.6

@@ -383,7 +383,11 @@ impl Fusion {
     /// [`pinholes`]; beyond the paper). Pieces (face-connected components) of fewer than
     /// `min_piece_faces` faces are dropped unless every piece is that small: a lone
     /// voxel whose fused sign disagrees with all its neighbours — noise at the voxel
-    /// scale — polygonises to a closed 8-face piece that no surface can be. Errors
+    /// scale — polygonises to a closed 8-face piece that no surface can be. So are
+    /// pieces whose bounding box is less than `d_max` across: `d_max` bounds the
+    /// measurement error, so a separate piece smaller than it is a bubble of noise
+    /// (with two views overlapping, 2-voxel bubbles of 16 faces were seen beside the
+    /// surface), not a resolved part. `min_piece_faces = 0` keeps every piece. Errors
     /// explain why no surface came out.
     pub fn extract_mesh(
         &self,
@@ -450,7 +454,12 @@ impl Fusion {
                  min_weight"
             )));
         }
-        drop_small_pieces(&mut v, &mut f, min_piece_faces);
+        let extent = if min_piece_faces > 0 {
+            self.d_max.unwrap_or(0.0)
+        } else {
+            0.0
+        };
+        drop_small_pieces(&mut v, &mut f, min_piece_faces, extent);
         TriMesh::new(v, f)
     }
 
@@ -465,25 +474,47 @@ impl Fusion {
     }
 }
 
-/// Drop the face-connected pieces of `mesh` with fewer than `min_faces` faces, unless
-/// that would drop them all.
 /// Drop the faces of the pieces (face-connected components) of `faces` with fewer than
-/// `min_faces` faces, unless every piece is that small, and the vertices only they
-/// used; in place, keeping the order of what stays.
-fn drop_small_pieces(vertices: &mut Vec<[f32; 3]>, faces: &mut Vec<[u32; 3]>, min_faces: usize) {
-    if min_faces <= 1 {
+/// `min_faces` faces or a bounding box less than `min_extent` across (its diagonal),
+/// unless every piece is that small, and the vertices only they used; in place,
+/// keeping the order of what stays.
+fn drop_small_pieces(
+    vertices: &mut Vec<[f32; 3]>,
+    faces: &mut Vec<[u32; 3]>,
+    min_faces: usize,
+    min_extent: f64,
+) {
+    if min_faces <= 1 && min_extent <= 0.0 {
         return;
     }
     let (pieces, piece) = crate::mesh::face_components(vertices.len(), faces);
     let mut size = vec![0usize; pieces];
-    for &r in &piece {
-        size[r as usize] += 1;
+    let mut lo = vec![[f32::INFINITY; 3]; pieces];
+    let mut hi = vec![[f32::NEG_INFINITY; 3]; pieces];
+    for (f, &r) in faces.iter().zip(&piece) {
+        let r = r as usize;
+        size[r] += 1;
+        for &v in f {
+            for k in 0..3 {
+                lo[r][k] = lo[r][k].min(vertices[v as usize][k]);
+                hi[r][k] = hi[r][k].max(vertices[v as usize][k]);
+            }
+        }
     }
-    if size.iter().all(|&n| n >= min_faces) || size.iter().all(|&n| n < min_faces) {
+    let small: Vec<bool> = (0..pieces)
+        .map(|r| {
+            let diag = (0..3)
+                .map(|k| (hi[r][k] as f64 - lo[r][k] as f64).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            size[r] < min_faces || diag < min_extent
+        })
+        .collect();
+    if small.iter().all(|&s| !s) || small.iter().all(|&s| s) {
         return;
     }
     let mut used = vec![false; vertices.len()];
-    let mut kept = piece.iter().map(|&p| size[p as usize] >= min_faces);
+    let mut kept = piece.iter().map(|&p| !small[p as usize]);
     faces.retain(|f| {
         let keep = kept.next().expect("one piece per face");
         if keep {
@@ -801,7 +832,7 @@ mod tests {
         }
         let dropped = |min: usize| {
             let (mut v, mut f) = (v.clone(), f.clone());
-            drop_small_pieces(&mut v, &mut f, min);
+            drop_small_pieces(&mut v, &mut f, min, 0.0);
             (v, f)
         };
         // the octahedron stays, its vertices and faces in their order, renumbered
@@ -812,6 +843,14 @@ mod tests {
             f[4..].iter().map(|t| t.map(|i| i - 4)).collect::<Vec<_>>()
         );
         assert_eq!(dropped(100), (v.clone(), f.clone()));
-        assert_eq!(dropped(0), (v, f));
+        assert_eq!(dropped(0), (v.clone(), f.clone()));
+        // by extent: the tetrahedron is 1.73 across, the octahedron 3.46
+        let (mut ev, mut ef) = (v.clone(), f.clone());
+        drop_small_pieces(&mut ev, &mut ef, 0, 2.0);
+        assert_eq!(ev, o.to_vec());
+        assert_eq!(ef, kf);
+        let (mut ev, mut ef) = (v.clone(), f.clone());
+        drop_small_pieces(&mut ev, &mut ef, 0, 4.0);
+        assert_eq!((ev, ef), (v, f));
     }
 }

@@ -275,8 +275,8 @@ impl PyFusion {
     /// have weight > min_weight; with fill_pinholes, clusters of at most 6 unobserved
     /// voxels enclosed by observed ones first take their neighbours' mean (gaps between
     /// the normal volumes of noisy patches, not unseen space); pieces of fewer than
-    /// min_piece_faces faces (voxel-scale noise) are dropped unless every piece is that
-    /// small (0 keeps all).
+    /// min_piece_faces faces or less than d_max across (voxel-scale noise) are dropped
+    /// unless every piece is that small (0 keeps all).
     #[pyo3(signature = (min_weight=0.0, min_piece_faces=16, fill_pinholes=true))]
     fn extract_mesh(
         &self,
