@@ -82,13 +82,22 @@ def overlap_votes(a: CellSummary, b: CellSummary, tol: float) -> tuple[int, int]
     return agree, opposed
 
 
-def consensus(summaries: list[CellSummary], tol: float) -> list[bool]:
+def consensus(summaries: list[CellSummary], tol: float, cell: float) -> list[bool]:
     """For each patch, whether the consensus of the patches overlapping it says its
-    winding is the wrong way round."""
+    winding is the wrong way round (``cell``: the summaries' cell size)."""
     k = len(summaries)
     w = np.zeros((k, k))
+    # only pairs whose boxes of cell means come within a cell of each other can share
+    # a cell (the patches of a sweep are mostly far apart: this keeps the pairwise
+    # pass from doing k² cell intersections)
+    lo = np.array([x.points.min(0) if len(x.keys) else np.full(3, np.inf) for x in summaries])
+    hi = np.array([x.points.max(0) if len(x.keys) else np.full(3, -np.inf) for x in summaries])
+    lo, hi = lo.reshape(k, 3), hi.reshape(k, 3)
+    near = np.all(
+        (lo[:, None, :] <= hi[None, :, :] + cell) & (lo[None, :, :] <= hi[:, None, :] + cell), -1
+    )
     for i in range(k):
-        for j in range(i + 1, k):
+        for j in np.flatnonzero(near[i, i + 1 :]) + i + 1:
             agree, opposed = overlap_votes(summaries[i], summaries[j], tol)
             w[i, j] = w[j, i] = agree - opposed
     s = np.ones(k)
@@ -145,7 +154,7 @@ class WindingCheck:
 
     def wrong(self) -> list[int]:
         """Indices of the patches whose winding disagrees with the consensus."""
-        return [i for i, bad in enumerate(consensus(self.summaries, self.tol)) if bad]
+        return [i for i, bad in enumerate(consensus(self.summaries, self.tol, self.cell)) if bad]
 
     def message(self, wrong: list[int], fixed: bool) -> str:
         names = ", ".join(self.names[i] for i in wrong[:5])
