@@ -121,6 +121,20 @@ def test_fused_shape_is_closed_and_accurate(fused, name):
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("name", ["sphere", "plate"])
+def test_closed_with_d_max_given_explicitly(name):
+    # d_max given (5 voxels: the plate, 0.2 thick, is thinner than 2·d_max), views of
+    # another seed than the fixture's: watertight, one piece, no non-manifold edge
+    sdf, n, half, n_views = SHAPES[name]
+    m = la.fuse(views(sdf, n_views, n, half, seed=11), H, sigma=SIGMA, d_max=5 * H)
+    check_closed(m)
+    err = sdf(m.vertices.astype(np.float64))
+    # measured: sphere 0.100 σ (a wider envelope averages a little more of the
+    # curvature than the default's 0.1 σ claim); the closed topology is the point here
+    assert float(np.sqrt(np.mean(err**2))) <= 0.15 * SIGMA
+
+
+@pytest.mark.slow
 def test_both_faces_of_the_thin_plate_survive(fused):
     v = fused["plate"].vertices.astype(np.float64)
     flat = np.hypot(v[:, 0], v[:, 1]) < 0.6
@@ -480,8 +494,9 @@ def test_conf_reader_and_quaternion_convention(tmp_path):
     for bad, msg in [
         ("bmesh a.ply 1 2 3 0 0 0\n", "needs a file name and 7 numbers"),
         ("bmesh a.ply 1 2 x 0 0 0 1\n", "expected a number"),
-        ("mesh a.ply\n", "expected 'camera' or 'bmesh'"),
-        ("camera 0 0 0 0 0 0 1\n", "no 'bmesh' line"),
+        ("mesh a.ply\n", "'mesh' needs a file name and 7 numbers"),
+        ("scan a.ply 0 0 0 0 0 0 1\n", "expected 'camera', 'bmesh' or 'mesh', got 'scan'"),
+        ("camera 0 0 0 0 0 0 1\n", "no 'bmesh' or 'mesh' line"),
         ("bmesh a.ply 0 0 0 0 0 0 0\n", "quaternion is zero"),
     ]:
         conf.write_text(bad)
@@ -541,6 +556,116 @@ def test_a_folder_with_a_conf_is_its_aligned_scan_set(tmp_path):
     empty.mkdir()
     with pytest.raises(ValueError, match=r"no mesh file .* and no \.conf"):
         list(iter_patches(empty))
+
+
+def test_stanford_conf_with_mesh_lines_and_a_missing_scan(shared_data, tmp_path, capsys):
+    # Stanford's own files (e.g. dragonStandRight.conf) write 'mesh' for 'bmesh' and
+    # list scans they do not distribute: the same alignment, a clear error, and
+    # --skip-missing / skip_missing=True to fuse the rest
+    from layeranim_rs.cli import main
+    from layeranim_rs.fusion import count_patches, iter_patches
+
+    conf = need(shared_data / "bunny_scans" / "bun.conf")
+    lines = [ln for ln in conf.read_text().splitlines() if ln.strip()]
+    scans = [ln.split() for ln in lines if ln.startswith("bmesh")][:3]
+    for w in scans:
+        (tmp_path / w[1]).symlink_to((conf.parent / w[1]).resolve())
+    body = [lines[0]] + ["mesh " + " ".join(w[1:]) for w in scans[:2]]
+    body += ["bmesh bun999.ply 0 0 0 0 0 0 1", "mesh " + " ".join(scans[2][1:])]
+    (tmp_path / "set.conf").write_text("\n".join(body) + "\n")
+    (tmp_path / "ref.conf").write_text(
+        "\n".join([lines[0]] + ["bmesh " + " ".join(w[1:]) for w in scans]) + "\n"
+    )
+    got = read_conf(tmp_path / "set.conf")
+    ref = read_conf(tmp_path / "ref.conf")
+    assert [s.path.name for s in got] == [w[1] for w in scans[:2]] + ["bun999.ply", scans[2][1]]
+    assert [s.quaternion for s in got if s.path.name != "bun999.ply"] == [s.quaternion for s in ref]
+    # missing: an error naming the file and its line, raised before anything is read
+    with pytest.raises(FileNotFoundError, match=r"bun999\.ply \(line 4\).*--skip-missing"):
+        iter_patches(tmp_path / "set.conf")
+    with pytest.raises(FileNotFoundError, match=r"bun999\.ply.*skip_missing=True"):
+        la.fuse(tmp_path / "set.conf", voxel_size=0.003)
+    # skipped: the others fuse, exactly as the .conf without the missing line
+    assert count_patches(tmp_path / "set.conf", skip_missing=True) == 3
+    with pytest.warns(UserWarning, match=r"skipped: .*set\.conf: 1 scan file\(s\).*bun999\.ply"):
+        m = la.fuse(tmp_path / "set.conf", voxel_size=0.003, skip_missing=True)
+    want = la.fuse(tmp_path / "ref.conf", voxel_size=0.003)
+    np.testing.assert_array_equal(m.vertices, want.vertices)
+    np.testing.assert_array_equal(m.faces, want.faces)
+    # the folder as unpacked is the same scan set, with the same rule
+    with pytest.raises(FileNotFoundError, match="bun999"):
+        list(iter_patches(tmp_path))
+    # the command line: one line of error without the flag, a warning with it
+    out = tmp_path / "out.ply"
+    args = ["fuse", str(tmp_path / "set.conf"), "-o", str(out), "--voxel-size", "0.003"]
+    assert main([*args, "--quiet"]) == 1
+    err = capsys.readouterr().err
+    assert "bun999.ply" in err and "--skip-missing" in err and "Traceback" not in err
+    assert not out.exists()
+    assert main([*args, "--quiet", "--skip-missing"]) == 0
+    err = capsys.readouterr().err
+    assert "warning: skipped:" in err and "bun999.ply" in err
+    assert la.load_mesh(out).n_faces == want.n_faces
+
+
+def test_a_patch_wound_the_wrong_way_is_named_and_fixed(shared_data, tmp_path, capsys):
+    # one scan of the bunny with its faces reversed among correct ones: named in a
+    # warning, and fix_winding flips it back (the result is then the correct fusion)
+    from layeranim_rs.cli import main
+    from layeranim_rs.io.conf import load_conf
+    from layeranim_rs.winding import flipped
+
+    conf = need(shared_data / "bunny_scans" / "bun.conf")
+    scans = [m for s, m in load_conf(conf) if s.path.stem in ("bun000", "bun045", "bun315")]
+    h = 0.003
+    want = la.fuse(scans, voxel_size=h)
+    for bad in (0, 1):  # also the first patch: the consensus, not the order, decides
+        given = [flipped(m) if i == bad else m for i, m in enumerate(scans)]
+        with pytest.warns(UserWarning, match=rf"1 patch\(es\) wound the wrong way.*patch {bad}\)"):
+            la.fuse(given, voxel_size=h)
+        with pytest.warns(UserWarning, match="flipped them before fusing"):
+            got = la.fuse(given, voxel_size=h, fix_winding=True)
+        np.testing.assert_array_equal(got.faces, want.faces)
+        np.testing.assert_array_equal(got.vertices, want.vertices)
+    # the command line, from files
+    folder = tmp_path / "scans"
+    folder.mkdir()
+    for i, m in enumerate(scans):
+        la.save_mesh(flipped(m) if i == 2 else m, folder / f"scan{i}.ply")
+    out = tmp_path / "out.ply"
+    args = ["fuse", str(folder), "-o", str(out), "--voxel-size", str(h), "--quiet"]
+    assert main(args) == 0
+    assert "warning: 1 patch(es) wound the wrong way" in capsys.readouterr().err
+    assert main([*args, "--fix-winding"]) == 0
+    assert "scan2.ply); flipped them" in capsys.readouterr().err
+    assert la.load_mesh(out).n_faces == want.n_faces
+
+
+def test_a_thin_plate_seen_from_both_sides_is_not_taken_for_a_wrong_winding():
+    # the plate's far face has opposite normals too, but a thickness away
+    from layeranim_rs.winding import WindingCheck, flipped
+
+    made = views(sdf_plate, 40, 48, 1.0)
+    check = WindingCheck(H)
+    for i, p in enumerate(made):
+        check.add(f"v{i}", p)
+    assert check.wrong() == []
+
+    # a thinner plate (2 voxels) at finer voxels, d_max 5 voxels: still not flagged
+    def thin(p):
+        q = np.stack([np.maximum(np.hypot(p[..., 0], p[..., 1]) - 0.8, 0), p[..., 2]], -1)
+        return np.linalg.norm(q, axis=-1) - 0.02
+
+    check = WindingCheck(0.02)
+    made = views(thin, 30, 64, 1.0, sigma=0.002)
+    for i, p in enumerate(made):
+        check.add(f"v{i}", p)
+    assert check.wrong() == []
+    # while one flipped view of it is
+    check = WindingCheck(0.02)
+    for i, p in enumerate(made):
+        check.add(f"v{i}", flipped(p) if i == 7 else p)
+    assert check.wrong() == [7]
 
 
 def _ply_loader_available() -> bool:
