@@ -172,8 +172,10 @@ def test_bad_files_name_file_and_line(tmp_path):
 
 
 def test_failed_save_leaves_nothing(tmp_path, monkeypatch):
+    from layeranim_rs.io import atomic
+
     m = textured(tmp_path)
-    real = obj.atomic_open
+    real = atomic._open_temp
     calls = []
 
     class Boom:
@@ -184,24 +186,18 @@ def test_failed_save_leaves_nothing(tmp_path, monkeypatch):
             self.f.write(b[: len(b) // 2])
             raise OSError("disk full")
 
+        def __getattr__(self, name):
+            return getattr(self.f, name)
+
     def failing(path):
         calls.append(path)
-        cm = real(path)
+        f, tmp = real(path)
+        return (Boom(f) if path.suffix == ".obj" else f), tmp  # the .obj fails half-way
 
-        class Ctx:
-            def __enter__(self):
-                f = cm.__enter__()
-                return Boom(f) if len(calls) == 1 else f  # the .obj fails half-way
-
-            def __exit__(self, *exc):
-                return cm.__exit__(*exc)
-
-        return Ctx()
-
-    monkeypatch.setattr(obj, "atomic_open", failing)
+    monkeypatch.setattr(atomic, "_open_temp", failing)
     with pytest.raises(OSError, match="disk full"):
         save_mesh(m, tmp_path / "a.obj")
-    assert len(calls) == 2
+    assert len(calls) == 2  # the .mtl was complete, and is not moved into place either
     assert list(tmp_path.iterdir()) == []
 
 

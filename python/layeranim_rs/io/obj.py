@@ -18,12 +18,11 @@ import filecmp
 import os
 import shutil
 import warnings
-from contextlib import ExitStack
 from pathlib import Path
 from typing import Any
 
 from layeranim_rs._core import TriMesh, obj_dumps, obj_load
-from layeranim_rs.io.atomic import atomic_open
+from layeranim_rs.io.atomic import atomic_open, file_set, write_bytes
 from layeranim_rs.io.notes import FormatWarning
 
 
@@ -89,13 +88,10 @@ def save(
     lib = mesh.material_library
     if lib is None or Path(lib).name != lib or not lib.lower().endswith(".mtl"):
         lib = target.with_suffix(".mtl").name
-    texture = _texture_reference(mesh.texture, folder, texture_base, copy_texture)
-    obj_text, mtl_text = obj_dumps(mesh, lib, texture)
-    with ExitStack() as stack:
-        # The .obj is entered first, so it is renamed last: a failure anywhere
-        # before leaves neither file.
-        fo = stack.enter_context(atomic_open(target))
+    # one set: the .obj and its .mtl (and a copied texture) appear together
+    with file_set():
+        texture = _texture_reference(mesh.texture, folder, texture_base, copy_texture)
+        obj_text, mtl_text = obj_dumps(mesh, lib, texture)
         if mtl_text is not None:
-            fm = stack.enter_context(atomic_open(folder / lib))
-            fm.write(mtl_text.encode())
-        fo.write(obj_text.encode())
+            write_bytes(folder / lib, mtl_text.encode())
+        write_bytes(target, obj_text.encode())

@@ -9,17 +9,20 @@
 
 The OBJ text itself comes from the Rust core (``obj_dumps``, as ``save_mesh``
 uses). Each
-file is written atomically; if the export fails or is interrupted (Ctrl-C), the
-files it had already written are removed again.
+export is one all-or-nothing file set (:func:`layeranim_rs.io.atomic.file_set`):
+every part is written to a temporary beside its target and all are moved into
+place only when all are complete, so a failure, Ctrl-C, a full disk or a kill
+leaves the old output whole (or, killed during the final renames, the new one
+finished by the next run). Re-exporting a shorter sequence over a longer one
+removes the old extra frames of the same name once the new sequence is in place.
 """
 
 from __future__ import annotations
 
-import contextlib
 import os
+import re
 import sys
-from collections.abc import Iterable, Iterator
-from contextlib import contextmanager
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
@@ -27,7 +30,7 @@ import numpy as np
 from tqdm import tqdm
 
 from layeranim_rs._core import TriMesh, obj_dumps
-from layeranim_rs.io.atomic import write_bytes
+from layeranim_rs.io.atomic import file_set, write_bytes
 from layeranim_rs.io.pc2 import PC2Writer
 from layeranim_rs.io.registry import save_mesh
 from layeranim_rs.io.texture import Texture, texture_of
@@ -59,7 +62,7 @@ def frame_mesh_template(mesh: TriMesh, mtl: str, texture: Texture | None) -> Tri
     )
 
 
-def _place_texture(folder: Path, tex: Texture | None, created: list[Path]) -> None:
+def _place_texture(folder: Path, tex: Texture | None) -> None:
     if tex is None:
         return
     dest = folder / tex.name
@@ -70,23 +73,13 @@ def _place_texture(folder: Path, tex: Texture | None, created: list[Path]) -> No
             )
         return
     write_bytes(dest, tex.data)
-    created.append(dest)
 
 
-@contextmanager
-def _cleanup_on_failure(folder: Path | None = None) -> Iterator[list[Path]]:
-    """Yield a list to record created files; on failure remove them (and ``folder``,
-    the output folder when this export created it and it is empty again)."""
-    created: list[Path] = []
-    try:
-        yield created
-    except BaseException:
-        for p in reversed(created):
-            p.unlink(missing_ok=True)
-        if folder is not None:
-            with contextlib.suppress(OSError):
-                folder.rmdir()
-        raise
+def _old_frames(folder: Path, name: str, digits: int, keep: set[Path]) -> list[Path]:
+    """Frames of an earlier, longer sequence of the same name in ``folder``: they
+    would mix with the new one, so they go when the new sequence is in place."""
+    pat = re.compile(rf"^{re.escape(name)}_\d{{{digits},}}\.obj$")
+    return sorted(p for p in folder.iterdir() if pat.match(p.name) and p not in keep)
 
 
 def _frames(frames: Any, n: int) -> tuple[Iterable[Any], int | None]:
@@ -129,12 +122,15 @@ def export_obj_sequence(
     show = sys.stderr.isatty() if progress is None else progress
     paths: list[Path] = []
     made_folder = not out.exists()
-    out.mkdir(exist_ok=True)
+    # one set: every frame, the .mtl and the texture appear together or not at all
     with (
-        _cleanup_on_failure(out if made_folder else None) as created,
+        file_set() as fs,
         tqdm(total=total, disable=not show, unit="frame", desc="obj") as bar,
     ):
-        _place_texture(out, tex, created)
+        out.mkdir(exist_ok=True)
+        if made_folder:
+            fs.made_folder(out)
+        _place_texture(out, tex)
         mtl = out / f"{name}.mtl"
         for k, v in enumerate(it):
             p = out / f"{name}_{start + k:0{digits}d}.obj"
@@ -142,13 +138,11 @@ def export_obj_sequence(
             obj_text, mtl_text = obj_dumps(m, mtl.name, template.texture)
             if k == 0 and mtl_text is not None:
                 # one shared material library, written once
-                if not mtl.exists():
-                    created.append(mtl)
                 write_bytes(mtl, mtl_text.encode())
             write_bytes(p, obj_text.encode())
-            created.append(p)
             paths.append(p)
             bar.update()
+        fs.remove_on_commit(_old_frames(out, name, digits, set(paths)))
     return paths
 
 
@@ -180,7 +174,9 @@ def export_pc2_with_obj(
     obj, pc2 = folder / f"{name}.obj", folder / f"{name}.pc2"
     it, total = _frames(frames, mesh.n_vertices)
     show = sys.stderr.isatty() if progress is None else progress
-    with _cleanup_on_failure() as created:
+    # one set: the .pc2, the rest .obj, its .mtl and texture are moved into place
+    # together, after all are complete; an old pair is never split
+    with file_set():
         with (
             PC2Writer(pc2, mesh.n_vertices, start_frame, sample_rate) as w,
             tqdm(total=total, disable=not show, unit="frame", desc="pc2") as bar,
@@ -188,12 +184,7 @@ def export_pc2_with_obj(
             for v in it:
                 w.write_frame(v)
                 bar.update()
-        created.append(pc2)
-        _place_texture(folder, tex, created)
+        _place_texture(folder, tex)
         mtl = folder / f"{name}.mtl"
-        mtl_existed = mtl.exists()
         save_mesh(frame_mesh_template(mesh, mtl.name, tex), obj)
-        created.append(obj)
-        if not mtl_existed and mtl.exists():
-            created.append(mtl)
     return obj, pc2

@@ -25,7 +25,6 @@ from __future__ import annotations
 import contextlib
 import os
 import struct
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
@@ -35,6 +34,7 @@ import numpy as np
 import numpy.typing as npt
 
 from layeranim_rs._core import FormatError
+from layeranim_rs.io import atomic
 
 MAGIC = b"POINTCACHE2\0"
 VERSION = 1
@@ -92,12 +92,13 @@ class PC2Writer:
         self.start_frame = float(start_frame)
         self.sample_rate = float(sample_rate)
         self.n_samples = 0
-        folder = self.path.parent if str(self.path.parent) else Path(".")
-        if not folder.is_dir():
-            raise FileNotFoundError(f"{self.path}: folder {folder} does not exist")
-        fd, self._tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".tmp", dir=folder)
-        self._f: BinaryIO | None = os.fdopen(fd, "wb")
-        self._f.write(self._header(0))
+        f, self._tmp = atomic.begin(self.path)
+        self._f: BinaryIO | None = f
+        try:
+            f.write(self._header(0))
+        except BaseException:
+            self.abort()
+            raise
 
     def _header(self, n_samples: int) -> bytes:
         return HEADER.pack(
@@ -130,24 +131,18 @@ class PC2Writer:
         try:
             f.seek(0)
             f.write(self._header(self.n_samples))
-            f.flush()
-            os.fsync(f.fileno())
-            f.close()
-            os.replace(self._tmp, self.path)
         except BaseException:
-            f.close()
-            with contextlib.suppress(FileNotFoundError):
-                os.unlink(self._tmp)
+            atomic.discard(f, self._tmp)
             raise
+        # moved into place now, or with the rest of an open file_set
+        atomic.finish(f, self._tmp, self.path)
 
     def abort(self) -> None:
         """Discard everything written; ``path`` is left untouched."""
         if self._f is None:
             return
         f, self._f = self._f, None
-        f.close()
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(self._tmp)
+        atomic.discard(f, self._tmp)
 
     def __enter__(self) -> PC2Writer:
         return self

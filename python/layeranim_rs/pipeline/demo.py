@@ -20,6 +20,8 @@ from typing import Any
 
 import numpy as np
 
+from layeranim_rs.io.atomic import file_set, staged_path, write_bytes
+
 WALK = "cmu_02_01_walk.bvh"
 
 
@@ -31,6 +33,18 @@ def bundled(name: str) -> Path:
 def run_demo(
     out_dir: str | Path, log: Callable[[str], None] = print, fps: float = 30.0
 ) -> dict[str, Any]:
+    """Run the demo into ``out_dir``. Its outputs are one file set
+    (:func:`layeranim_rs.io.atomic.file_set`): they appear together at the end, so a
+    full disk or a kill leaves an earlier demo folder whole and no partial files."""
+    out = Path(out_dir)
+    with file_set() as fs:
+        if not out.exists():
+            out.mkdir(parents=True)
+            fs.made_folder(out)
+        return _run_demo(out, log, fps)
+
+
+def _run_demo(out: Path, log: Callable[[str], None], fps: float) -> dict[str, Any]:
     import layeranim_rs as la
     from layeranim_rs.fusion import decimate, fuse
     from layeranim_rs.motion import load_motion
@@ -43,8 +57,6 @@ def run_demo(
     from layeranim_rs.sensor.patches import sweep_patches
     from layeranim_rs.sensor.simulator import simulate, write_recording
 
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     timings: dict[str, float] = {}
     summary: dict[str, Any] = {"outputs": {}}
 
@@ -65,12 +77,8 @@ def run_demo(
     with step("2. scan it (simulated stripe sensor)"):
         scan = simulate(subject, sweeps=48, stripes_per_sweep=160, points_per_stripe=256, seed=7)
         rec_path = out / "scan.rec"
-        if rec_path.exists():
-            import shutil
-
-            shutil.rmtree(rec_path)
-        write_recording(scan, rec_path)
-        rec = Recording(rec_path)
+        write_recording(scan, rec_path)  # replaces an old one when the demo commits
+        rec = Recording(staged_path(rec_path))
     log(
         f"     {len(rec.frames):,} stripes in {len(rec.sweeps())} sweeps, "
         f"{scan.counts['valid']:,} points, σ = {scan.sigma * 1000:.2f} mm → {rec_path.name}/"
@@ -158,7 +166,7 @@ def run_demo(
             "mapping picture (paper fig. 9)": str(out / "mapping.png"),
         },
     )
-    (out / "demo.json").write_text(json.dumps(summary, indent=2, default=str))
+    write_bytes(out / "demo.json", json.dumps(summary, indent=2, default=str).encode())
     log(f"done in {total:.1f} s. Outputs:")
     for k, v in summary["outputs"].items():
         log(f"  {k:<32s} {', '.join(v) if isinstance(v, list) else v}")

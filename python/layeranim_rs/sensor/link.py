@@ -27,7 +27,8 @@ from typing import Any
 
 import serial
 
-from layeranim_rs.io.atomic import write_bytes
+from layeranim_rs.io import atomic
+from layeranim_rs.io.atomic import write_bytes_now
 from layeranim_rs.sensor.protocol import Decoder, DecoderStats, Frame, decode, frame_size
 
 INDEX_MAGIC = b"LSIDX001" + bytes(8)
@@ -67,13 +68,22 @@ class RecordingWriter:
         self.path.mkdir(parents=True, exist_ok=True)
         self.source = dict(source)
         self.events: list[dict[str, Any]] = []
-        self._stream = open(self.path / STREAM_FILE, "wb")  # noqa: SIM115
-        self._index = open(self.path / INDEX_FILE, "wb")  # noqa: SIM115
-        self._index.write(INDEX_MAGIC)
-        self._index.flush()
         self.bytes_written = 0
         self.frames_written = 0
-        self._write_meta(complete=False, stats=None)
+        self._stream = atomic.open_live(self.path / STREAM_FILE)
+        try:
+            self._index = atomic.open_live(self.path / INDEX_FILE)
+        except BaseException:
+            self._stream.close()
+            raise
+        try:
+            self._index.write(INDEX_MAGIC)
+            self._index.flush()
+            self._write_meta(complete=False, stats=None)
+        except BaseException:
+            self._stream.close()
+            self._index.close()
+            raise
 
     def _write_meta(self, complete: bool, stats: DecoderStats | None) -> None:
         meta = {
@@ -85,7 +95,8 @@ class RecordingWriter:
             "events": self.events,
             "decoder": None if stats is None else stats.as_dict(),
         }
-        write_bytes(self.path / META_FILE, json.dumps(meta, indent=1).encode())
+        # at once, even inside a file set: a live recording keeps what it has
+        write_bytes_now(self.path / META_FILE, json.dumps(meta, indent=1).encode())
 
     def write_raw(self, data: bytes) -> None:
         self._stream.write(data)
@@ -110,10 +121,15 @@ class RecordingWriter:
     def close(self, stats: DecoderStats | None = None) -> None:
         if self._stream.closed:
             return
-        for f in (self._stream, self._index):
-            f.flush()
-            os.fsync(f.fileno())
-            f.close()
+        try:
+            for f in (self._stream, self._index):
+                f.flush()
+                os.fsync(f.fileno())
+        finally:
+            # closed even when the disk is full (the flush failed)
+            for f in (self._stream, self._index):
+                with contextlib.suppress(OSError):
+                    f.close()
         self._write_meta(complete=True, stats=stats)
 
 

@@ -10,12 +10,14 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
 from layeranim_rs._core import TriMesh, simulate_scan
+from layeranim_rs.io.atomic import atomic_folder
 from layeranim_rs.sensor.link import (
     DEFAULT_BAUD,
     RecordingWriter,
@@ -102,7 +104,16 @@ def simulate(
 
 
 def write_recording(scan: SimulatedScan, path: str | os.PathLike[str]) -> None:
-    """Write the scan as a recording folder (as if received by ``layeranim scan record``)."""
+    """Write the scan as a recording folder (as if received by ``layeranim scan record``).
+
+    The folder is built beside ``path`` and moved into place when complete
+    (:func:`layeranim_rs.io.atomic.atomic_folder`): a full disk or a kill leaves no
+    partial recording and an old one at ``path`` intact."""
+    with atomic_folder(path) as tmp:
+        _write_recording(scan, tmp)
+
+
+def _write_recording(scan: SimulatedScan, path: Path) -> None:
     rec = RecordingWriter(
         path, {"simulator": scan.params, "sigma": scan.sigma, "counts": scan.counts}
     )
