@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from collections.abc import Sequence
 
@@ -61,9 +62,30 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("layeranim: interrupted", file=sys.stderr)
         return 130
-    except (LayeranimError, OSError, ValueError) as e:
-        print(f"layeranim {args.command}: error: {e}", file=sys.stderr)
+    except (LayeranimError, OSError, ValueError, ImportError, MemoryError) as e:
+        # bad input, a missing file or optional dependency (usd-core), a full disk:
+        # one line, never a traceback
+        print(f"layeranim {args.command}: error: {_one_line(e)}", file=sys.stderr)
         return 1
+    except Exception as e:
+        # a bug, not bad input: still one line (and a distinct exit code); the
+        # traceback only when asked for
+        if os.environ.get("LAYERANIM_TRACEBACK"):
+            raise
+        print(
+            f"layeranim {args.command}: internal error ({type(e).__name__}): {_one_line(e)}"
+            " (set LAYERANIM_TRACEBACK=1 to see where)",
+            file=sys.stderr,
+        )
+        return INTERNAL_ERROR
+
+
+INTERNAL_ERROR = 70  # EX_SOFTWARE: an exception that is not the package's own
+
+
+def _one_line(e: BaseException) -> str:
+    text = " ".join(str(e).split()) or type(e).__name__
+    return text if len(text) <= 2000 else text[:2000] + " …"
 
 
 if __name__ == "__main__":

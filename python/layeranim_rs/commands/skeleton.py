@@ -37,10 +37,11 @@ def summary(path: str, scale: float = 1.0) -> dict[str, Any]:
     naming, parts = canonical_joints(sk)
     pos = sk.rest_positions()
     leaves = [n for i, n in enumerate(sk.names) if not sk.children(i)]
+    names = sk.names
     return {
         "path": str(path),
         "joints": len(sk),
-        "root": sk.names[sk.root],
+        "root": names[sk.root],
         "leaves": len(leaves),
         "max_depth": max(_depths(sk)),
         "rest_size": sk.size(),
@@ -54,10 +55,13 @@ def summary(path: str, scale: float = 1.0) -> dict[str, Any]:
 
 
 def _depths(sk: Any) -> list[int]:
-    d = [0] * len(sk)
+    # `sk.parents` builds a new list on every access: read it once (a loop over it
+    # made `skeleton info` quadratic, 20 s on a 100k-joint star)
+    parents = sk.parents
+    d = [0] * len(parents)
     for j in sk.order():
-        if sk.parents[j] >= 0:
-            d[j] = d[sk.parents[j]] + 1
+        if parents[j] >= 0:
+            d[j] = d[parents[j]] + 1
     return d
 
 
@@ -80,8 +84,8 @@ def run(args: argparse.Namespace) -> int:
     print(f"  bounds          ({lo}) .. ({hi})")
     print(f"  naming          {s['naming'] or 'unknown'} ({s['canonical_parts']} body parts)")
     if args.tree:
-        d = _depths(load_skeleton(args.file, scale=scale))
         sk = load_skeleton(args.file, scale=scale)
+        d, names = _depths(sk), sk.names
         for j in sk.order():
-            print("  " + "  " * d[j] + sk.names[j])
+            print("  " + "  " * d[j] + names[j])
     return 0

@@ -141,13 +141,26 @@ def _parse_channels(t: _Tokens, joint: BvhJoint) -> None:
         raise t.error(cline, f"joint {name!r} has {len(rot)} rotation channels; BVH needs 0 or 3")
 
 
-def _parse_joint(t: _Tokens, joints: list[BvhJoint], parent: int, name: str, line: int) -> None:
+# Largest hierarchy a BVH may declare (mocap rigs have 20-100 joints; hand and face
+# rigs a few hundred). The hierarchy is parsed with an explicit stack, so depth is
+# bounded only by this count; raise it (``layeranim_rs.io.bvh.MAX_JOINTS = …``) for
+# bigger procedural rigs.
+MAX_JOINTS = 100_000
+# Shortest frame time read (1 MHz): a positive but tiny value such as 1e-320 would
+# make the frame rate infinite.
+MIN_FRAME_TIME = 1e-6
+
+
+def _open_joint(t: _Tokens, joints: list[BvhJoint], parent: int, name: str, line: int) -> int:
+    """``{``, then OFFSET and CHANNELS (either order, OFFSET required); returns the
+    joint's index."""
+    if len(joints) >= MAX_JOINTS:
+        raise t.error(line, f"more than MAX_JOINTS = {MAX_JOINTS:,} joints")
     t.expect("{")
     idx = len(joints)
     joint = BvhJoint(name=name, parent=parent, offset=[0.0, 0.0, 0.0], line=line)
     joints.append(joint)
     seen_offset = seen_channels = False
-    # OFFSET and CHANNELS, in either order (OFFSET required)
     while True:
         tok, ln = t.peek()
         up = tok.upper()
@@ -162,20 +175,31 @@ def _parse_joint(t: _Tokens, joints: list[BvhJoint], parent: int, name: str, lin
             break
     if not seen_offset:
         raise t.error(ln, f"expected 'OFFSET' in joint {name!r}, got {tok or 'end of file'!r}")
-    while True:
+    return idx
+
+
+def _parse_joint(t: _Tokens, joints: list[BvhJoint], parent: int, name: str, line: int) -> None:
+    """The joint at the cursor and everything below it, with an explicit stack of
+    open joints (a chain of thousands of joints must not exhaust Python's stack)."""
+    stack = [_open_joint(t, joints, parent, name, line)]
+    while stack:
+        idx = stack[-1]
+        name = joints[idx].name
         tok, ln = t.next("JOINT, End Site or '}'")
         up = tok.upper()
         if up == "}":
-            return
-        if up == "JOINT":
+            stack.pop()
+        elif up == "JOINT":
             child, cl = t.name("a joint name")
-            _parse_joint(t, joints, idx, child, cl)
+            stack.append(_open_joint(t, joints, idx, child, cl))
         elif up == "END":
             t.expect("Site")
             t.expect("{")
             t.expect("OFFSET")
             eoff = [t.number(f"End Site OFFSET {c} under {name!r}") for c in "xyz"]
             t.expect("}")
+            if len(joints) >= MAX_JOINTS:
+                raise t.error(ln, f"more than MAX_JOINTS = {MAX_JOINTS:,} joints")
             joints.append(
                 BvhJoint(name=f"{name}_end", parent=idx, offset=eoff, end_site=True, line=ln)
             )
@@ -247,8 +271,10 @@ def parse(text: str, path: str = "<bvh>") -> BvhData:
         frame_time = float(ttok)
     except ValueError:
         raise t.error(tl, f"expected a number after 'Frame Time:', got {ttok!r}") from None
-    if not (np.isfinite(frame_time) and frame_time > 0):
-        raise t.error(tl, f"frame time must be positive, got {ttok!r}")
+    if not (np.isfinite(frame_time) and frame_time >= MIN_FRAME_TIME):
+        raise t.error(
+            tl, f"frame time must be at least {MIN_FRAME_TIME:g} s (MIN_FRAME_TIME), got {ttok!r}"
+        )
     rows: list[list[str]] = []
     row_lines: list[int] = []
     while i < len(lines):

@@ -12,16 +12,50 @@ root joints gets a common root ``<skin>_root`` at the origin.
 
 from __future__ import annotations
 
-import base64
+import functools
 import json
 import os
 import struct
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
-from layeranim_rs._core import FormatError, InvalidInputError, Skeleton
+from layeranim_rs._core import FormatError, InvalidInputError, LayeranimError, Skeleton
+from layeranim_rs.io.sidefile import decode_data_uri, read_side_file
+
+_R = TypeVar("_R")
+
+
+def _document_errors(fn: Callable[..., _R]) -> Callable[..., _R]:
+    """A document of the wrong shape (a string where an object belongs, an index
+    past a list, …) is a FormatError naming the file, never a KeyError or TypeError
+    from deep inside the reader."""
+
+    @functools.wraps(fn)
+    def wrapper(path: Any, *args: Any, **kwargs: Any) -> _R:
+        try:
+            return fn(path, *args, **kwargs)
+        except LayeranimError as e:
+            if str(path) in str(e):
+                raise
+            raise type(e)(f"{path}: {e}") from None
+        except (
+            KeyError,
+            TypeError,
+            IndexError,
+            AttributeError,
+            ValueError,
+            OverflowError,
+            RecursionError,
+            np.linalg.LinAlgError,
+        ) as e:
+            what = f"{type(e).__name__}: {e}"
+            raise FormatError(f"{path}: not a glTF document this reader can use ({what})") from None
+
+    return wrapper
+
 
 _COMPONENT = {5120: "b", 5121: "B", 5122: "h", 5123: "H", 5125: "I", 5126: "f"}
 _WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
@@ -50,15 +84,30 @@ class GltfDocument:
                 off += 8 + clen
             if not chunks or chunks[0][0] != 0x4E4F534A:
                 raise FormatError(f"{path}: byte 12: first GLB chunk is not JSON")
-            text = chunks[0][1].decode("utf-8")
+            try:
+                text = chunks[0][1].decode("utf-8")
+            except UnicodeDecodeError as e:
+                raise FormatError(f"{path}: byte {20 + e.start}: JSON chunk is not UTF-8") from None
             self.bin = next((c for t, c in chunks[1:] if t == 0x004E4942), None)
         else:
-            text = raw.decode("utf-8-sig")
+            try:
+                text = raw.decode("utf-8-sig")
+            except UnicodeDecodeError as e:
+                raise FormatError(
+                    f"{path}: byte {e.start}: not UTF-8 text (glTF is JSON)"
+                ) from None
         try:
-            self.doc: dict[str, Any] = json.loads(text)
+            doc = json.loads(text)
         except json.JSONDecodeError as e:
             tok = text[e.pos : e.pos + 12].split("\n")[0] or "end of file"
             raise FormatError(f"{path}:{e.lineno}:{e.colno}: {e.msg} at {tok!r}") from None
+        except RecursionError:
+            raise FormatError(f"{path}: JSON nested too deeply") from None
+        except ValueError as e:  # an integer of more than 4300 digits
+            raise FormatError(f"{path}: {e}") from None
+        if not isinstance(doc, dict):
+            raise FormatError(f"{path}: a glTF document is a JSON object, not {type(doc).__name__}")
+        self.doc: dict[str, Any] = doc
         self._text = text
         self._buffers: dict[int, bytes] = {}
 
@@ -78,10 +127,13 @@ class GltfDocument:
                 if self.bin is None:
                     raise self.error('"buffers"', f"buffer {i} has no uri and there is no GLB BIN")
                 data = self.bin
+            elif not isinstance(uri, str):
+                raise self.error('"buffers"', f"buffer {i}: uri is not a string")
             elif uri.startswith("data:"):
-                data = base64.b64decode(uri.split(",", 1)[1])
+                data = decode_data_uri(self.path, uri, what=f"buffer {i}")
             else:
-                data = (self.path.parent / uri).read_bytes()
+                # only a regular file inside the asset's folder, size-capped
+                data = read_side_file(self.path, uri, what=f"buffer {i}")
             if len(data) < b.get("byteLength", 0):
                 raise self.error(f'"{uri}"' if uri else '"buffers"', f"buffer {i} is too short")
             self._buffers[i] = data
@@ -96,12 +148,24 @@ class GltfDocument:
         width = _WIDTH.get(a.get("type"))
         if comp is None or width is None:
             raise self.error('"accessors"', f"accessor {i}: unsupported type")
-        count = int(a["count"])
-        bv = self.doc["bufferViews"][a["bufferView"]]
+        count = a.get("count")
+        views = self.doc.get("bufferViews", [])
+        view = a.get("bufferView")
+        if not _index(count, 1 << 62) or count < 1:
+            raise self.error('"accessors"', f"accessor {i}: count must be a positive integer")
+        if not _index(view, len(views)):
+            raise self.error('"accessors"', f"accessor {i}: no bufferView {view!r}")
+        bv = views[view]
+        offs = (bv.get("byteOffset", 0), a.get("byteOffset", 0), bv.get("byteStride") or 0)
+        if not all(_index(o, 1 << 62) for o in offs):
+            raise self.error('"bufferViews"', f"accessor {i}: offsets must be integers >= 0")
         data = self.buffer(bv["buffer"])
-        start = bv.get("byteOffset", 0) + a.get("byteOffset", 0)
+        start = offs[0] + offs[1]
         item = struct.calcsize("<" + comp) * width
-        stride = bv.get("byteStride") or item
+        stride = offs[2] or item
+        if stride < item:
+            raise self.error('"bufferViews"', f"accessor {i}: byteStride is less than an item")
+        # bounds before allocation: the accessor must lie inside the bytes there are
         if start + stride * (count - 1) + item > len(data):
             raise self.error('"accessors"', f"accessor {i} runs past its buffer")
         dt = np.dtype("<" + comp)
@@ -114,7 +178,21 @@ class GltfDocument:
         return arr.reshape(count, width).astype(np.float64)
 
 
+def _index(x: Any, n: int) -> bool:
+    """``x`` is an int in ``0..n-1`` (JSON bools are not indices)."""
+    return isinstance(x, int) and not isinstance(x, bool) and 0 <= x < n
+
+
 def _node_matrix(n: dict[str, Any]) -> np.ndarray:
+    with np.errstate(all="ignore"):  # non-finite results are refused just below
+        m = _node_matrix_unchecked(n)
+    if m.shape != (4, 4) or not np.isfinite(m).all():
+        name = n.get("name") if isinstance(n, dict) else None
+        raise FormatError(f"node {name!r}: its transform is not a finite 4×4 matrix")
+    return m
+
+
+def _node_matrix_unchecked(n: dict[str, Any]) -> np.ndarray:
     if "matrix" in n:
         return np.array(n["matrix"], dtype=np.float64).reshape(4, 4).T
     m = np.eye(4)
@@ -162,20 +240,24 @@ def world_matrices(doc: dict[str, Any]) -> tuple[list[np.ndarray], list[int]]:
                 raise FormatError(f"node {i} has an invalid or repeated child {c}")
             parent[c] = i
     world: list[np.ndarray | None] = [None] * len(nodes)
+    # iteratively, root-down along each unresolved chain (a chain of thousands of
+    # nodes must not exhaust Python's stack)
+    for i in range(len(nodes)):
+        chain = []
+        j = i
+        while j >= 0 and world[j] is None:
+            chain.append(j)
+            if len(chain) > len(nodes):
+                raise FormatError(f"the node tree has a cycle through node {i}")
+            j = parent[j]
+        for k in reversed(chain):
+            local = _node_matrix(nodes[k])
+            pk = parent[k]
+            world[k] = local if pk < 0 else world[pk] @ local  # type: ignore[operator]
+    return [w for w in world if w is not None], parent
 
-    def get(i: int, depth: int = 0) -> np.ndarray:
-        if depth > len(nodes):
-            raise FormatError(f"the node tree has a cycle through node {i}")
-        w = world[i]
-        if w is None:
-            local = _node_matrix(nodes[i])
-            w = local if parent[i] < 0 else get(parent[i], depth + 1) @ local
-            world[i] = w
-        return w
 
-    return [get(i) for i in range(len(nodes))], parent
-
-
+@_document_errors
 def load_skeleton(path: str | os.PathLike[str], skin: int = 0, scale: float = 1.0) -> Skeleton:
     """The skeleton of skin ``skin`` of a glTF/GLB file."""
     p = Path(path)
@@ -210,9 +292,14 @@ def skeleton_of(g: GltfDocument, skin: int = 0, scale: float = 1.0) -> Skeleton:
     offsets, rots = [], []
     for i, n in enumerate(joints):
         pw = world[joints[parents[i]]] if parents[i] >= 0 else np.eye(4)
+        for node in (n, joints[parents[i]] if parents[i] >= 0 else None):
+            if node is not None and not np.linalg.norm(world[node][:3, :3], axis=0).min() > 1e-12:
+                raise g.error('"nodes"', f"joint node {node} has a zero scale (no rotation)")
         pr = pw[:3, :3] / np.linalg.norm(pw[:3, :3], axis=0, keepdims=True)
         local_t = pr.T @ (world[n][:3, 3] - pw[:3, 3])
         local_r = pr.T @ (world[n][:3, :3] / np.linalg.norm(world[n][:3, :3], axis=0))
+        if not (np.isfinite(local_t).all() and np.isfinite(local_r).all()):
+            raise g.error('"nodes"', f"joint node {n}: its transform overflows")
         offsets.append(local_t * scale)
         rots.append(_quat(local_r))
     roots = [i for i, pi in enumerate(parents) if pi < 0]
@@ -228,6 +315,7 @@ def skeleton_of(g: GltfDocument, skin: int = 0, scale: float = 1.0) -> Skeleton:
         raise g.error('"joints"', str(e)) from None
 
 
+@_document_errors
 def inverse_bind_positions(
     path: str | os.PathLike[str], skin: int = 0
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -246,6 +334,7 @@ def inverse_bind_positions(
     return bind, nodes
 
 
+@_document_errors
 def load_skinned_mesh(
     path: str | os.PathLike[str], skin: int = 0, scale: float = 1.0
 ) -> tuple[Any, Skeleton, np.ndarray, np.ndarray]:

@@ -32,13 +32,19 @@ from layeranim_rs._core import (
 )
 from layeranim_rs.io import skeleton_json
 from layeranim_rs.io.atomic import write_bytes
-from layeranim_rs.io.jsonutil import fail, load_json, numbers
+from layeranim_rs.io.jsonutil import fail, finite_number, load_json, numbers
 
 if TYPE_CHECKING:
     from layeranim_rs.motion import Motion
 
 FORMAT = "layeranim.keyframes"
 VERSION = 1
+
+# The clip is resampled to ``fps`` at load; its span × fps is checked against these
+# before anything is allocated (``"fps": 1e9`` once asked for 23 GB). A million
+# frames is over two hours at 120 fps; raise them (module attributes) for more.
+MAX_FRAMES = 1_000_000
+MAX_JOINT_FRAMES = 60_000_000  # frames × joints: 4 float64 each, 1.9 GB of rotations
 
 
 def _times(p: Path, text: str, track: Any, what: str) -> list[float]:
@@ -72,9 +78,11 @@ def read(path: str | os.PathLike[str], scale: float = 1.0) -> Motion:
     ver = obj.get("version")
     if not isinstance(ver, int) or not 1 <= ver <= VERSION:
         raise fail(p, text, ver, f"unsupported key-frame version {ver!r} (this reads 1)")
-    fps = obj.get("fps", 30)
-    if isinstance(fps, bool) or not isinstance(fps, int | float) or not fps > 0:
-        raise fail(p, text, fps, f"fps must be a positive number, got {fps!r}")
+    fps = finite_number(obj.get("fps", 30))
+    if fps is None or not fps > 0:
+        raise fail(
+            p, text, obj.get("fps"), f"fps must be a positive number, got {obj.get('fps')!r}"
+        )
     sk = obj.get("skeleton")
     if isinstance(sk, str):
         skel = load_skeleton(p.parent / sk, scale=scale)
@@ -118,6 +126,8 @@ def read(path: str | os.PathLike[str], scale: float = 1.0) -> Motion:
         root_track = (t, v * scale)
         end = max(end, t[-1] if t else 0.0)
     trans = obj.get("translations", {})
+    if not isinstance(trans, dict):
+        raise fail(p, text, "translations", "'translations' must be an object {joint: track}")
     ptrans: dict[int, tuple[list[float], np.ndarray]] = {}
     for name, tr in trans.items():
         if name not in index:
@@ -126,7 +136,17 @@ def read(path: str | os.PathLike[str], scale: float = 1.0) -> Motion:
         v = np.array(numbers(p, text, tr.get("values"), 3, f"{name} values", name))
         ptrans[index[name]] = (t, v * scale)
         end = max(end, t[-1] if t else 0.0)
-    n = int(np.floor(end * fps + 1e-9)) + 1
+    span = end * fps
+    if not span < MAX_FRAMES or not span * max(len(names), 1) < MAX_JOINT_FRAMES:
+        raise fail(
+            p,
+            text,
+            obj.get("fps"),
+            f"{end:g} s at {fps:g} fps is {span:.4g} frames × {len(names)} joints, more than "
+            f"the limits MAX_FRAMES = {MAX_FRAMES:,} / MAX_JOINT_FRAMES = {MAX_JOINT_FRAMES:,} "
+            "(layeranim_rs.io.keyframes; raise them for longer clips)",
+        )
+    n = int(np.floor(span + 1e-9)) + 1
     at = (np.arange(n) / fps).tolist()
     rot = np.repeat(skel.rest_rotations[None], n, axis=0)
     try:

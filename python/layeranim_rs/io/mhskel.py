@@ -18,8 +18,9 @@ from typing import Any
 
 import numpy as np
 
-from layeranim_rs._core import InvalidInputError, Skeleton
-from layeranim_rs.io.jsonutil import fail, load_json
+from layeranim_rs._core import FormatError, InvalidInputError, Skeleton
+from layeranim_rs.io.jsonutil import fail, load_json, numbers
+from layeranim_rs.io.sidefile import resolve_side_file
 
 
 def _mesh_vertices(path: Path) -> np.ndarray:
@@ -34,14 +35,25 @@ def load(
     mesh: str | os.PathLike[str] | None = None,
     scale: float = 1.0,
 ) -> Skeleton:
-    """Read a ``.mhskel`` skeleton."""
+    """Read a ``.mhskel`` skeleton. The default mesh ``base.obj`` must be a regular
+    file inside the skeleton's folder (a link out of it, or a device, is refused);
+    a ``mesh=`` the caller names is read wherever it is."""
     p = Path(path)
     obj, text = load_json(p)
     if not isinstance(obj, dict) or not isinstance(obj.get("bones"), dict):
         raise fail(p, text, "bones", "a .mhskel file needs a 'bones' object")
-    groups: dict[str, Any] = obj.get("joints", {})
+    groups = obj.get("joints", {})
+    if not isinstance(groups, dict):
+        raise fail(p, text, "joints", "'joints' must be an object {name: [vertex indices]}")
     if vertices is None:
-        mp = Path(mesh) if mesh is not None else p.parent / "base.obj"
+        if mesh is not None:
+            mp = Path(mesh)
+        else:
+            mp = p.parent / "base.obj"
+            if mp.exists() or mp.is_symlink():
+                real = resolve_side_file(p, "base.obj", what="base mesh")
+                if not real.is_file():
+                    raise FormatError(f"{p}: base mesh {mp} is not a regular file")
         if not mp.exists():
             raise FileNotFoundError(
                 f"{p}: joint positions are vertex means of the base mesh; {mp} not found "
@@ -52,7 +64,7 @@ def load(
 
     def position(ref: Any, bone: str) -> np.ndarray:
         if isinstance(ref, list) and len(ref) == 3:
-            return np.array(ref, dtype=np.float64)
+            return np.array(numbers(p, text, [ref], 3, f"bone {bone!r} position")[0])
         if not isinstance(ref, str) or ref not in groups:
             raise fail(p, text, ref, f"bone {bone!r} refers to unknown joint {ref!r}")
         idx = groups[ref]
@@ -70,8 +82,10 @@ def load(
     parents, heads, tails = [], [], []
     for n in names:
         b = bones[n]
+        if not isinstance(b, dict):
+            raise fail(p, text, n, f"bone {n!r} must be an object with head, tail, parent")
         par = b.get("parent")
-        if par is not None and par not in index:
+        if par is not None and (not isinstance(par, str) or par not in index):
             raise fail(p, text, par, f"bone {n!r} has unknown parent {par!r}")
         parents.append(-1 if par is None else index[par])
         heads.append(position(b.get("head"), n))

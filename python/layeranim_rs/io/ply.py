@@ -60,6 +60,16 @@ _UV_NAMES = (("s", "t"), ("u", "v"), ("texture_u", "texture_v"), ("texture_s", "
 # of the zippered reconstruction (tests/test_io_ply.py).
 RANGE_GRID_VIEW = (0.0, 0.0, 1.0)
 
+# Largest element count a header may declare. Counts are also checked against the
+# bytes the body really has before any array is made (binary: each instance needs
+# at least its fixed-size fields; ascii: the reader counts the body's lines first),
+# so a lying header ("element face 99999999999") is an error, not
+# a 745 GiB allocation. Raise it (``layeranim_rs.io.ply.MAX_ELEMENT_COUNT = …``) for
+# files of more than four billion vertices.
+MAX_ELEMENT_COUNT = 2**32 - 1
+
+_CONTROL = re.compile(r"[\x00-\x1f\x7f]")
+
 
 @dataclass
 class _Prop:
@@ -213,7 +223,34 @@ def _parse_header(path: Path, data: bytes) -> _Header:
             raise _fail(path, where, f"unknown header keyword {key!r}")
     if encoding is None:
         raise _fail(path, "header", "no 'format' line")
+    _check_counts(path, encoding, elements, len(data) - data_start)
     return _Header(encoding, elements, comments, obj_info, data_start, len(lines) + 1)
+
+
+def _check_counts(path: Path, encoding: str, elements: list[_Element], avail: int) -> None:
+    """Every declared count fits in the body the file really has (before any array
+    is made for it)."""
+    need = 0
+    for el in elements:
+        if el.count > MAX_ELEMENT_COUNT:
+            raise _fail(
+                path,
+                f"line {el.line}",
+                f"element {el.name!r} declares {el.count} instances, more than the limit "
+                f"MAX_ELEMENT_COUNT = {MAX_ELEMENT_COUNT}",
+            )
+        if encoding == "ascii":
+            continue  # the ascii reader counts the body's lines before it allocates
+        each = sum(np.dtype(p.count_code or p.code).itemsize for p in el.props)
+        need += el.count * each
+        if need > avail:
+            raise _fail(
+                path,
+                f"line {el.line}",
+                f"element {el.name!r} declares {el.count} instances, which need at least "
+                f"{el.count * each} bytes, but the body has {avail} bytes in all "
+                "(a wrong count in the header, or a truncated file)",
+            )
 
 
 # ------------------------------------------------------------------------ ascii body
@@ -592,6 +629,15 @@ def load(
                 f"(valid: 0..{nv - 1})",
             )
         small = np.flatnonzero(lst.counts < 3)
+        if len(small) == len(lst.counts):
+            # no polygon at all: the body does not hold what the header says (a
+            # vertex count one too high reads the faces' first bytes as a vertex)
+            raise _fail(
+                path,
+                fd.where(0),
+                f"none of the {len(small)} faces has 3 or more vertices: do the header's "
+                "element counts match the body?",
+            )
         if len(small):
             warnings.warn(
                 f"{path}: {len(small)} faces with fewer than 3 vertices ignored",
@@ -650,7 +696,7 @@ def _range_grid(
             f"line {d.element.line}",
             "element 'range_grid' needs 'obj_info num_cols N' and 'obj_info num_rows N' lines",
         ) from None
-    if cols * rows != d.element.count:
+    if cols < 0 or rows < 0 or cols * rows != d.element.count:
         raise _fail(
             path,
             f"line {d.element.line}",
@@ -731,7 +777,15 @@ def _header(mesh: TriMesh, encoding: str, names: list[tuple[str, str]], corner_u
     inv = {"f4": "float", "u1": "uchar"}
     out = ["ply", f"format {encoding} 1.0", "comment written by layeranim"]
     if mesh.texture is not None:
-        out.append(f"comment TextureFile {mesh.texture}")
+        # a header line ends at a line break: a texture name holding one would
+        # write header lines of its own, so control characters become "_"
+        out.append(f"comment TextureFile {_CONTROL.sub('_', mesh.texture)}")
+    for n, _c in names:
+        if not n or _CONTROL.search(n) or any(ch.isspace() for ch in n):
+            raise ValueError(
+                f"attribute name {n!r} cannot be a PLY property name (one word, no spaces "
+                "or control characters)"
+            )
     out.append(f"element vertex {mesh.n_vertices}")
     out += [f"property {inv[c]} {n}" for n, c in names]
     out.append(f"element face {mesh.n_faces}")

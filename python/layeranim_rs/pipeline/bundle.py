@@ -32,6 +32,8 @@ kind             damage
 ``length``       arrays whose lengths disagree (e.g. a binding per high-res vertex)
 ``index``        an index out of range (faces, UV faces, binding triangles)
 ``non-finite``   NaN or infinity in a float array
+``unsupported``  a member encrypted or compressed other than stored/deflate
+``skeleton``     skeleton.json is not a valid skeleton (cycle, several roots, …)
 ===============  ================================================================
 """
 
@@ -75,6 +77,13 @@ MAX_MANIFEST_BYTES = 16 << 20
 #: default bound on the sum of the declared (uncompressed) member sizes
 MAX_TOTAL_BYTES = 4 << 30
 MAX_MEMBERS = 10_000
+#: bound on one member's unpacked size (a member is read whole into memory)
+MAX_MEMBER_BYTES = 2 << 30
+#: bound on a member's unpacked : packed ratio, for members above
+#: RATIO_FLOOR_BYTES unpacked: float arrays deflate about 1.1-3 : 1, JSON 5-10 : 1,
+#: a zip bomb (3.5 GiB of zeros in 4.5 MB) 800 : 1. Pass max_ratio= to allow more.
+MAX_RATIO = 200
+RATIO_FLOOR_BYTES = 1 << 20
 #: surface-binding arrays with these names hold control-model triangle indices
 SURFACE_FACE_KEYS = frozenset({"face", "faces", "triangle", "triangles", "tri"})
 
@@ -294,19 +303,48 @@ def _unsafe(name: str) -> str | None:
 
 
 class _Reader:
-    def __init__(self, path: Path, max_total_bytes: int) -> None:
+    def __init__(self, path: Path, max_total_bytes: int, max_ratio: float = MAX_RATIO) -> None:
         self.path = path
         self.max_total = max_total_bytes
+        self.max_ratio = max_ratio
 
     def err(self, kind: str, message: str) -> BundleError:
         return BundleError(self.path, kind, message)
 
     def read_member(self, zf: zipfile.ZipFile, info: zipfile.ZipInfo, size: int) -> bytes:
         """Read exactly ``size`` bytes, never more (a lying header cannot inflate us)."""
+        if info.flag_bits & 0x1:
+            raise self.err("unsupported", f"member {info.filename} is encrypted")
+        if info.compress_type not in (zipfile.ZIP_STORED, zipfile.ZIP_DEFLATED):
+            raise self.err(
+                "unsupported",
+                f"member {info.filename} uses zip compression method {info.compress_type} "
+                "(bundles use stored or deflate)",
+            )
+        if size > MAX_MEMBER_BYTES:
+            raise self.err(
+                "too-large",
+                f"member {info.filename} unpacks to {size} bytes (limit MAX_MEMBER_BYTES = "
+                f"{MAX_MEMBER_BYTES})",
+            )
+        if size > RATIO_FLOOR_BYTES and size > self.max_ratio * max(info.compress_size, 1):
+            raise self.err(
+                "too-large",
+                f"member {info.filename} unpacks {info.compress_size} bytes to {size} "
+                f"(ratio above {self.max_ratio}: a zip bomb? pass max_ratio= to allow)",
+            )
         try:
             with zf.open(info) as f:
                 data = f.read(size + 1)
-        except (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError) as e:
+        except (
+            zipfile.BadZipFile,
+            zlib.error,
+            EOFError,
+            OSError,
+            ValueError,
+            NotImplementedError,
+            RuntimeError,
+        ) as e:
             raise self.err("corrupt", f"member {info.filename} is corrupt ({e})") from e
         if len(data) != size:
             how = "fewer" if len(data) < size else "more"
@@ -327,8 +365,9 @@ class _Reader:
         raw = self.read_member(zf, info, info.file_size)
         try:
             m = json.loads(raw)
-        except (UnicodeDecodeError, json.JSONDecodeError) as err:
-            raise self.err("manifest", f"{MANIFEST} is not valid JSON ({err})") from err
+        except (UnicodeDecodeError, ValueError, RecursionError) as err:
+            # ValueError: bad JSON, or an integer of more than 4300 digits
+            raise self.err("manifest", f"{MANIFEST} is not valid JSON ({err})") from None
         if not isinstance(m, dict):
             raise self.err("manifest", f"{MANIFEST} must be a JSON object")
         if m.get("format") != FORMAT:
@@ -367,6 +406,16 @@ class _Reader:
         return m
 
 
+def _npy_header_size(data: bytes) -> int:
+    buf = io.BytesIO(data)
+    major, _minor = np.lib.format.read_magic(buf)
+    if major == 1:
+        np.lib.format.read_array_header_1_0(buf)
+    else:
+        np.lib.format.read_array_header_2_0(buf)
+    return buf.tell()
+
+
 def _npy_header(data: bytes) -> tuple[np.dtype[Any], tuple[int, ...], bool]:
     buf = io.BytesIO(data)
     major, _minor = np.lib.format.read_magic(buf)
@@ -377,14 +426,20 @@ def _npy_header(data: bytes) -> tuple[np.dtype[Any], tuple[int, ...], bool]:
     return dtype, tuple(shape), fortran
 
 
-def load_bundle(path: str | os.PathLike[str], max_total_bytes: int = MAX_TOTAL_BYTES) -> Bundle:
+def load_bundle(
+    path: str | os.PathLike[str],
+    max_total_bytes: int = MAX_TOTAL_BYTES,
+    max_ratio: float = MAX_RATIO,
+) -> Bundle:
     """Read and validate a ``.lam`` bundle; raises :class:`BundleError` on damage."""
     p = Path(path)
-    r = _Reader(p, max_total_bytes)
+    r = _Reader(p, max_total_bytes, max_ratio)
     if not p.is_file():
         raise FileNotFoundError(f"{p}: no such file")
     try:
         zf = zipfile.ZipFile(p, "r")
+    except NotImplementedError as err:  # a zip feature (version, method) not supported
+        raise r.err("unsupported", f"unsupported zip archive ({err})") from None
     except (zipfile.BadZipFile, EOFError, ValueError, OSError) as err:
         if isinstance(err, FileNotFoundError | PermissionError):
             raise
@@ -446,7 +501,13 @@ def load_bundle(path: str | os.PathLike[str], max_total_bytes: int = MAX_TOTAL_B
                     f"manifest's {e['sha256'][:16]}…",
                 )
             values[name] = _decode(r, name, e, data)
-    return _assemble(r, m, values)
+    try:
+        return _assemble(r, m, values)
+    except LayeranimError:
+        raise
+    except (TypeError, KeyError, IndexError, AttributeError, ValueError) as err:
+        # a manifest or member of the wrong shape in a place not checked above
+        raise r.err("manifest", f"wrongly typed content ({type(err).__name__}: {err})") from None
 
 
 def _decode(r: _Reader, name: str, e: dict[str, Any], data: bytes) -> Any:
@@ -456,8 +517,8 @@ def _decode(r: _Reader, name: str, e: dict[str, Any], data: bytes) -> Any:
     if kind == "json":
         try:
             return json.loads(data)
-        except (UnicodeDecodeError, json.JSONDecodeError) as err:
-            raise r.err("json", f"member {name} is not valid JSON ({err})") from err
+        except (UnicodeDecodeError, ValueError, RecursionError) as err:
+            raise r.err("json", f"member {name} is not valid JSON ({err})") from None
     try:
         dtype, shape, _fortran = _npy_header(data)
     except ValueError as err:
@@ -474,6 +535,16 @@ def _decode(r: _Reader, name: str, e: dict[str, Any], data: bytes) -> Any:
     if list(shape) != e["shape"]:
         raise r.err(
             "shape", f"member {name} has shape {list(shape)}; the manifest declares {e['shape']}"
+        )
+    # bounds before allocation: the header's shape must be the bytes that follow it
+    # (a header claiming (1e12, 3) once asked numpy for 10.9 TiB)
+    body = len(data) - _npy_header_size(data)
+    need = int(np.prod(shape, dtype=object)) * dtype.itemsize
+    if need != body:
+        raise r.err(
+            "shape",
+            f"member {name}: shape {list(shape)} of {dtype.str} needs {need} bytes, the "
+            f"member holds {body} after its header",
         )
     try:
         a = np.load(io.BytesIO(data), allow_pickle=False)
@@ -687,6 +758,18 @@ def _assemble(r: _Reader, m: dict[str, Any], values: dict[str, Any]) -> Bundle:
     deformer = m.get("deformer")
     if deformer is not None and not isinstance(deformer, str):
         raise r.err("manifest", f"{MANIFEST} 'deformer' must be a string or null")
+    from layeranim_rs.pipeline.layered import DEFORMERS
+
+    if deformer is not None and deformer not in DEFORMERS:
+        raise r.err("manifest", f"unknown deformer {deformer!r} (known: {', '.join(DEFORMERS)})")
+    if skeleton is not None:
+        # refused at load, not when first animated: cycles, several roots, bad values
+        from layeranim_rs.io import skeleton_json
+
+        try:
+            skeleton_json.from_object(skeleton, Path(f"{r.path}!skeleton.json"), "")
+        except FormatError as err:
+            raise r.err("skeleton", str(err)) from None
     return Bundle(
         highres=highres,
         texture=texture,

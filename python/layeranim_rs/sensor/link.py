@@ -27,6 +27,7 @@ from typing import Any
 
 import serial
 
+from layeranim_rs._core import FormatError
 from layeranim_rs.io import atomic
 from layeranim_rs.io.atomic import write_bytes_now
 from layeranim_rs.sensor.protocol import Decoder, DecoderStats, Frame, decode, frame_size
@@ -133,6 +134,23 @@ class RecordingWriter:
         self._write_meta(complete=True, stats=stats)
 
 
+def _read_meta(path: Path) -> dict[str, Any]:
+    """``meta.json``, or a FormatError naming it (missing: an incomplete recording)."""
+    if not path.is_file():
+        return {"complete": False}
+    try:
+        meta = json.loads(path.read_bytes().decode("utf-8"))
+    except UnicodeDecodeError as e:
+        raise FormatError(f"{path}: byte {e.start}: not UTF-8 text") from None
+    except json.JSONDecodeError as e:
+        raise FormatError(f"{path}:{e.lineno}:{e.colno}: {e.msg}") from None
+    except (ValueError, RecursionError) as e:
+        raise FormatError(f"{path}: not valid JSON ({type(e).__name__})") from None
+    if not isinstance(meta, dict):
+        raise FormatError(f"{path}: must be a JSON object, not {type(meta).__name__}")
+    return meta
+
+
 class Recording:
     """A recording folder read back. ``frames`` decodes ``stream.bin`` exactly as the
     live decoder did; ``index`` holds the index records that point at valid frames
@@ -144,10 +162,7 @@ class Recording:
         if not stream.is_file():
             raise FileNotFoundError(f"{self.path}: not a recording (no {STREAM_FILE})")
         self.raw = stream.read_bytes()
-        meta_path = self.path / META_FILE
-        self.meta: dict[str, Any] = (
-            json.loads(meta_path.read_text()) if meta_path.is_file() else {"complete": False}
-        )
+        self.meta: dict[str, Any] = _read_meta(self.path / META_FILE)
         self.frames, self.stats = decode(self.raw)
         by_offset = {f.offset: f for f in self.frames}
         self.index: list[IndexRecord] = []

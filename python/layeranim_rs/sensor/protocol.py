@@ -106,6 +106,11 @@ def encode(frame: Frame) -> bytes:
         raise ValueError(f"frame {frame.seq}: position must be (3,) and quaternion (4,)")
     if not (np.isfinite(pos).all() and np.isfinite(quat).all()):
         raise ValueError(f"frame {frame.seq}: pose is not finite")
+    bad = np.flatnonzero(valid & ~np.isfinite(pts).all(axis=1))
+    if len(bad):
+        raise ValueError(
+            f"frame {frame.seq}: valid point {int(bad[0])} is not finite (mark it invalid)"
+        )
     qn = float(np.linalg.norm(quat.astype(np.float64)))
     if abs(qn - 1.0) > _QUAT_TOL:
         raise ValueError(f"frame {frame.seq}: quaternion norm is {qn:.6g}, expected 1")
@@ -146,6 +151,8 @@ class DecoderStats:
       frame cut short by a lost byte).
     - ``bad_version`` / ``bad_header``: a CRC-valid header of another protocol version,
       or with an impossible field (point count, flags, pose); skipped.
+    - ``bad_points``: a CRC-valid frame with a valid point that is NaN or infinite
+      (no sensor measures that: a firmware fault); skipped.
     - ``truncated``: at :meth:`Decoder.finish`, a frame with a good header whose bytes
       ended before its trailer.
     - ``frames_missing``: frames lost, from gaps in the sequence numbers.
@@ -162,6 +169,7 @@ class DecoderStats:
     crc_errors: int = 0
     bad_version: int = 0
     bad_header: int = 0
+    bad_points: int = 0
     truncated: int = 0
     frames_missing: int = 0
     gaps: int = 0
@@ -256,8 +264,11 @@ class Decoder:
                 pos = p + 1
                 continue
             frame = self._make(buf, p, h, n)
-            if frame is None:
-                st.bad_header += 1
+            if frame is None or not np.isfinite(frame.points[frame.valid]).all():
+                if frame is None:
+                    st.bad_header += 1
+                else:
+                    st.bad_points += 1
                 st.bytes_skipped += 1
                 pos = p + 1
                 continue

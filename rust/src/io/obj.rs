@@ -41,6 +41,59 @@ fn parse_err(path: &str, line: usize, message: impl Into<String>) -> Error {
     }
 }
 
+/// Largest material library (`.mtl`) read beside an OBJ, in bytes. Real ones are
+/// a few kB; the cap keeps a hostile `mtllib` (a device, a huge file) from
+/// exhausting memory.
+pub const MAX_MTL_BYTES: u64 = 16 << 20;
+
+/// Read a side file (`name`, as written in the asset) of the asset in folder `dir`:
+/// a relative path with no `..`, resolving (symlinks followed) inside `dir`, a
+/// regular file of at most `cap` bytes. The error says which rule was broken.
+pub fn read_side_file(dir: &Path, name: &Path, cap: u64) -> std::result::Result<Vec<u8>, String> {
+    use std::io::Read as _;
+    let shown = name.display();
+    if name.is_absolute() || name.components().any(|c| !matches!(c, std::path::Component::Normal(_) | std::path::Component::CurDir)) {
+        return Err(format!("'{shown}' is not a plain relative path inside the asset's folder"));
+    }
+    let root = std::fs::canonicalize(if dir.as_os_str().is_empty() { Path::new(".") } else { dir })
+        .map_err(|e| format!("folder of '{shown}': {e}"))?;
+    let full = std::fs::canonicalize(root.join(name)).map_err(|e| format!("'{shown}': {e}"))?;
+    if !full.starts_with(&root) {
+        return Err(format!("'{shown}' leads outside the asset's folder"));
+    }
+    let meta = std::fs::metadata(&full).map_err(|e| format!("'{shown}': {e}"))?;
+    if !meta.is_file() {
+        return Err(format!("'{shown}' is not a regular file"));
+    }
+    if meta.len() > cap {
+        return Err(format!("'{shown}' is {} bytes, more than the {cap}-byte limit", meta.len()));
+    }
+    let f = std::fs::File::open(&full).map_err(|e| format!("'{shown}': {e}"))?;
+    let mut out = Vec::with_capacity(meta.len() as usize);
+    // take(cap + 1): a file that grows while being read is still bounded
+    f.take(cap + 1).read_to_end(&mut out).map_err(|e| format!("'{shown}': {e}"))?;
+    if out.len() as u64 > cap {
+        return Err(format!("'{shown}' is more than the {cap}-byte limit"));
+    }
+    Ok(out)
+}
+
+/// `name` as one OBJ/MTL token run: control characters (line breaks first of all)
+/// become `_`, so a name can never start a statement of its own; an empty name
+/// becomes `_` (`g` alone would mean the default group).
+pub fn obj_safe_name(name: &str) -> String {
+    let s: String = name
+        .chars()
+        .map(|c| if c.is_control() { '_' } else { c })
+        .collect();
+    let s = s.trim().to_string();
+    if s.is_empty() {
+        "_".into()
+    } else {
+        s
+    }
+}
+
 /// Read an OBJ file (`path`); its `mtllib` is looked up beside it.
 pub fn load_obj(path: &Path) -> Result<ObjLoad> {
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, &e))?;
@@ -253,8 +306,17 @@ pub fn parse_obj(text: &str, path: &str, dir: Option<&Path>) -> Result<ObjLoad> 
         ignore_lines: true,
         ..Default::default()
     };
+    // tobj never opens a file itself: the material library is read here, capped,
+    // and handed over as bytes (`mtllib /dev/zero` would otherwise read forever)
+    let side_note: std::cell::RefCell<Option<String>> = Default::default();
     let loaded = tobj::load_obj_buf(&mut input.as_bytes(), &options, |p| match dir {
-        Some(d) => tobj::load_mtl(d.join(p)),
+        Some(d) => match read_side_file(d, p, MAX_MTL_BYTES) {
+            Ok(bytes) => tobj::load_mtl_buf(&mut bytes.as_slice()),
+            Err(why) => {
+                side_note.borrow_mut().get_or_insert(why);
+                Err(tobj::LoadError::OpenFileFailed)
+            }
+        },
         None => Err(tobj::LoadError::OpenFileFailed),
     });
     drop(input);
@@ -434,7 +496,8 @@ pub fn parse_obj(text: &str, path: &str, dir: Option<&Path>) -> Result<ObjLoad> 
                 }
             }
             Err(e) => notes.push(format!(
-                "material library '{lib}' could not be read ({e}); no material or texture"
+                "material library '{lib}' could not be read ({}); no material or texture",
+                side_note.borrow_mut().take().unwrap_or_else(|| e.to_string())
             )),
         }
     }
@@ -594,18 +657,28 @@ fn locate(text: &str, path: &str, e: tobj::LoadError) -> Error {
 /// OBJ) is referenced, and the MTL text returned, when the mesh has a material or a
 /// texture; `texture` overrides the mesh's texture reference in the MTL.
 /// Returns `(obj_text, mtl_text)`.
+///
+/// Names are written on one line each (`g NAME`, `usemtl NAME`, `mtllib`, `map_Kd`):
+/// OBJ has no escapes, so a line break or other control character in a name would
+/// start a new statement (`"g1\nv 5 5 5"` adds a vertex, `"g1\nmtllib /dev/zero"`
+/// a library). Such characters are written as `_`, see [`obj_safe_name`].
 pub fn obj_dumps(
     mesh: &TriMesh,
     mtl_name: Option<&str>,
     texture: Option<&str>,
 ) -> (String, Option<String>) {
     let p = mesh.parts();
-    let texture = texture.or(p.texture.as_deref());
+    let texture = texture.or(p.texture.as_deref()).map(obj_safe_name);
+    let texture = texture.as_deref();
+    let mtl_name = mtl_name.map(obj_safe_name);
+    let mtl_name = mtl_name.as_deref();
+    let group_names: Vec<String> = p.group_names.iter().map(|g| obj_safe_name(g)).collect();
     let mut o = String::with_capacity(p.vertices.len() * 40 + p.faces.len() * 30 + 256);
     o.push_str("# written by layeranim\n");
     let material = p
         .material_name
-        .clone()
+        .as_deref()
+        .map(obj_safe_name)
         .or_else(|| texture.map(|_| "material_0".to_string()));
     let mtl = match (mtl_name, &material) {
         (Some(lib), Some(name)) => {
@@ -676,12 +749,12 @@ pub fn obj_dumps(
             }
         }
         if order != (0..p.group_names.len()).collect::<Vec<_>>() {
-            for name in &p.group_names {
+            for name in &group_names {
                 let _ = writeln!(o, "g {name}");
             }
         }
-    } else if !p.group_names.is_empty() {
-        for name in &p.group_names {
+    } else if !group_names.is_empty() {
+        for name in &group_names {
             let _ = writeln!(o, "g {name}");
         }
     }
@@ -690,7 +763,7 @@ pub fn obj_dumps(
         if let Some(fg) = groups {
             if fg[i] != last_group {
                 last_group = fg[i];
-                let _ = writeln!(o, "g {}", p.group_names[last_group as usize]);
+                let _ = writeln!(o, "g {}", group_names[last_group as usize]);
             }
         }
         o.push('f');
@@ -771,6 +844,52 @@ mod tests {
         std::fs::remove_dir_all(&dir).unwrap();
         assert!(back.notes.is_empty(), "{:?}", back.notes);
         assert_eq!(back.mesh, m);
+    }
+
+    #[test]
+    fn names_with_line_breaks_cannot_add_statements() {
+        let mut p = TriMesh::new(vec![[0.0; 3], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]], vec![[0, 1, 2]])
+            .unwrap()
+            .parts()
+            .clone();
+        p.face_groups = Some(vec![0]);
+        p.group_names = vec!["g1\nv 5 5 5".into()];
+        p.material_name = Some("m\nmtllib /dev/zero".into());
+        let m = TriMesh::from_parts(p).unwrap();
+        let (obj, mtl) = obj_dumps(&m, Some("x.mtl"), Some("t.png\nmap_Kd /etc/passwd"));
+        assert!(!obj.contains("\nv 5 5 5"), "{obj}");
+        assert!(!obj.contains("\nmtllib /dev/zero"), "{obj}");
+        assert!(!mtl.unwrap().contains("\nmap_Kd /etc/passwd"));
+        let back = parse_obj(&obj, "x.obj", None).unwrap().mesh;
+        assert_eq!(back.n_vertices(), 3);
+        assert_eq!(back.parts().group_names, vec!["g1_v 5 5 5".to_string()]);
+    }
+
+    #[test]
+    fn material_libraries_are_capped_confined_and_regular() {
+        let dir = std::env::temp_dir().join(format!("layeranim-mtl-{}", std::process::id()));
+        let sub = dir.join("asset");
+        std::fs::create_dir_all(&sub).unwrap();
+        std::fs::write(dir.join("outside.mtl"), "newmtl a\nmap_Kd secret.png\n").unwrap();
+        std::fs::write(sub.join("ok.mtl"), "newmtl a\nmap_Kd t.png\n").unwrap();
+        let tri = "v 0 0 0\nv 1 0 0\nv 0 1 0\nusemtl a\nf 1 2 3\n";
+        for lib in ["/dev/zero", "../outside.mtl", "/etc/passwd", ".", "missing.mtl"] {
+            let l = parse_obj(&format!("mtllib {lib}\n{tri}"), "x.obj", Some(&sub)).unwrap();
+            assert_eq!(l.mesh.parts().texture, None, "{lib}");
+            assert!(l.notes.iter().any(|n| n.contains("could not be read")), "{lib}: {:?}", l.notes);
+        }
+        #[cfg(unix)]
+        {
+            let _ = std::os::unix::fs::symlink(dir.join("outside.mtl"), sub.join("link.mtl"));
+            let l = parse_obj(&format!("mtllib link.mtl\n{tri}"), "x.obj", Some(&sub)).unwrap();
+            assert!(l.notes.iter().any(|n| n.contains("outside")), "{:?}", l.notes);
+        }
+        let l = parse_obj(&format!("mtllib ok.mtl\n{tri}"), "x.obj", Some(&sub)).unwrap();
+        assert_eq!(l.mesh.parts().texture.as_deref(), Some("t.png"));
+        let big = vec![b'#'; (MAX_MTL_BYTES + 1) as usize];
+        std::fs::write(sub.join("big.mtl"), big).unwrap();
+        assert!(read_side_file(&sub, Path::new("big.mtl"), MAX_MTL_BYTES).is_err());
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

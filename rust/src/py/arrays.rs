@@ -271,3 +271,15 @@ pub fn flatten<T: Copy, const K: usize>(rows: Vec<[T; K]>) -> Vec<T> {
     // layout (size cap*K*size_of::<T>(), align_of::<T>()).
     unsafe { Vec::from_raw_parts(ptr as *mut T, len * K, cap * K) }
 }
+
+/// Rows that must be finite (query points, times): the first non-finite row is an
+/// `InvalidInputError` naming it, before any kernel sees a NaN.
+pub fn finite_rows<const K: usize>(rows: &[[f64; K]], what: &str) -> PyResult<()> {
+    match rows.iter().position(|r| r.iter().any(|x| !x.is_finite())) {
+        Some(row) => Err(super::errors::to_py(crate::Error::NonFinite {
+            what: what.into(),
+            row,
+        })),
+        None => Ok(()),
+    }
+}

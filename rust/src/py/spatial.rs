@@ -4,7 +4,7 @@ use numpy::{PyArray1, PyArray2};
 use pyo3::prelude::*;
 use rayon::prelude::*;
 
-use super::arrays::{f64_rows, rows_to_py, vec_to_py};
+use super::arrays::{f64_rows, finite_rows, rows_to_py, vec_to_py};
 use super::detach::run;
 use super::mesh::PyTriMesh;
 use crate::math::DVec3;
@@ -49,6 +49,7 @@ impl PyAabbTree {
         points: &Bound<'py, PyAny>,
     ) -> PyResult<Closest<'py>> {
         let q = f64_rows::<3>(points, "points")?;
+        finite_rows(&q, "points")?;
         if self.inner.is_empty() {
             return Err(super::errors::to_py(crate::Error::Empty {
                 what: "mesh of the AabbTree".into(),
@@ -82,6 +83,8 @@ impl PyAabbTree {
     ) -> PyResult<Rays<'py>> {
         let o = f64_rows::<3>(origins, "origins")?;
         let d = f64_rows::<3>(directions, "directions")?;
+        finite_rows(&o, "origins")?;
+        finite_rows(&d, "directions")?;
         if o.len() != d.len() {
             return Err(pyo3::exceptions::PyValueError::new_err(format!(
                 "origins has {} rows but directions has {}",

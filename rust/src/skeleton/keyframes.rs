@@ -36,6 +36,18 @@ fn check_times(times: &[f64], n_values: usize, what: &str) -> Result<()> {
     Ok(())
 }
 
+/// Sample times: ±inf clamp to the first/last key like any time outside the keys,
+/// but NaN has no place on the time line (it would index before the first key).
+fn check_at(at: &[f64]) -> Result<()> {
+    match at.iter().position(|t| t.is_nan()) {
+        Some(row) => Err(Error::NonFinite {
+            what: "sample times".into(),
+            row,
+        }),
+        None => Ok(()),
+    }
+}
+
 /// Key interval and weight for time `t` (clamped outside the keys).
 fn locate(times: &[f64], t: f64) -> (usize, usize, f64) {
     let n = times.len();
@@ -54,6 +66,7 @@ fn locate(times: &[f64], t: f64) -> (usize, usize, f64) {
 /// `[x, y, z, w]`) at times #N by shortest-path slerp; held constant outside the keys.
 pub fn sample_rotations(times: &[f64], keys: &[[f64; 4]], at: &[f64]) -> Result<Vec<[f64; 4]>> {
     check_times(times, keys.len(), "rotation")?;
+    check_at(at)?;
     let qs = keys
         .iter()
         .enumerate()
@@ -79,6 +92,13 @@ pub fn sample_rotations(times: &[f64], keys: &[[f64; 4]], at: &[f64]) -> Result<
 /// outside the keys.
 pub fn sample_vectors(times: &[f64], keys: &[[f64; 3]], at: &[f64]) -> Result<Vec<[f64; 3]>> {
     check_times(times, keys.len(), "translation")?;
+    check_at(at)?;
+    if let Some(row) = keys.iter().position(|k| k.iter().any(|x| !x.is_finite())) {
+        return Err(Error::NonFinite {
+            what: "translation keys".into(),
+            row,
+        });
+    }
     Ok(at
         .iter()
         .map(|&t| {
@@ -107,6 +127,12 @@ mod tests {
         let d: f64 = (0..4).map(|k| s2[0][k] * h[k]).sum();
         assert!((d.abs() - 1.0).abs() < 1e-12);
         let v = sample_vectors(&[0.0, 1.0], &[[0.0; 3], [2.0, 4.0, 6.0]], &[0.25]).unwrap();
+        // NaN sample times are refused, not an index before the first key
+        assert!(sample_rotations(&[0.0, 2.0], &[a, b], &[f64::NAN]).is_err());
+        assert!(sample_vectors(&[0.0, 1.0], &[[0.0; 3]; 2], &[f64::NAN]).is_err());
+        assert!(sample_vectors(&[0.0, 1.0], &[[0.0; 3], [f64::INFINITY; 3]], &[0.5]).is_err());
+        let inf = sample_rotations(&[0.0, 2.0], &[a, b], &[f64::NEG_INFINITY, f64::INFINITY]);
+        assert_eq!(inf.unwrap(), vec![a, b]);
         assert_eq!(v[0], [0.5, 1.0, 1.5]);
         assert!(sample_vectors(&[1.0, 1.0], &[[0.0; 3]; 2], &[0.0]).is_err());
         assert!(sample_vectors(&[0.0], &[[0.0; 3]; 2], &[0.0]).is_err());
