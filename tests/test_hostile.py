@@ -503,6 +503,21 @@ def test_cli_internal_errors_are_one_line_too(monkeypatch: pytest.MonkeyPatch) -
     args.run = boom
     assert cli.main(["info", "x.ply"]) == cli.INTERNAL_ERROR
 
+    def no_usd(_args: object) -> int:
+        # what `animate -o x.usd` raises without usd-core
+        from layeranim_rs.io.usd_export import export_usd
+
+        export_usd(
+            Path("x.usd"), TriMesh(np.eye(3, dtype=np.float32), np.zeros((1, 3), np.uint32)), []
+        )
+        return 0
+
+    args.run = no_usd
+    from layeranim_rs.io import usd_export
+
+    if not usd_export.usd_available():
+        assert cli.main(["info", "x.ply"]) == 1
+
 
 def test_skeleton_info_is_linear_on_a_star(tmp_path: Path) -> None:
     from layeranim_rs.commands.skeleton import summary

@@ -294,7 +294,13 @@ impl JointPlanes {
         if joint >= self.n_joints {
             return None;
         }
-        self.frames_of(joint).find(|&k| self.keys[k].child == child)
+        // A joint's frames are in child index order (`None` only for a joint without
+        // children): a binary search, so a star of n joints costs n log n, not n².
+        let r = self.frames_of(joint);
+        self.keys[r.clone()]
+            .binary_search_by_key(&child, |k| k.child)
+            .ok()
+            .map(|o| r.start + o)
     }
 
     /// For the segment `parent → child`: the proximal frame (at the parent, for this
