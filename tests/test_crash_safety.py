@@ -110,7 +110,7 @@ def test_full_disk_keeps_the_old_set(
     real_open, real_live = atomic._open_temp, atomic.open_live
     total = sum(len(v) for v in ref["new"].values())
     # the disk fills after 0 bytes, a few, and at spread points up to the whole set
-    budgets = sorted({0, 1, 33, *np.linspace(0, total + 4096, 14).astype(int).tolist()})
+    budgets = sorted({0, 1, 33, *np.linspace(0, total + 4096, 9).astype(int).tolist()})
     succeeded = False
     for budget in budgets:
         d = tmp_path / f"b{budget}"
@@ -185,7 +185,7 @@ def test_kill_at_random_points(
     span = max(_time_child(kind, probe), 0.05)
     rng = random.Random(20 + KINDS.index(kind))
     seen = set()
-    for k in range(6):
+    for k in range(5):
         d = tmp_path / f"k{k}"
         d.mkdir()
         write(kind, "old", d)

@@ -535,3 +535,21 @@ def test_skeleton_info_is_linear_on_a_star(tmp_path: Path) -> None:
 
     small, big = timed(5_000), timed(40_000)
     assert big < 20 * small + 0.5, (small, big)  # 8× the joints: linear, not 64×
+
+
+def test_fusion_repeated_faces_cost_linear_time() -> None:
+    # one triangle repeated n times: every corner list of its vertices is n long, and
+    # the boundary-edge search was quadratic in it (20k copies: 6.6 s)
+    v = np.array([[0, 0, 0], [0.05, 0, 0], [0, 0.05, 0]], np.float32)
+
+    def timed(n: int) -> float:
+        f = np.tile(np.array([[0, 1, 2]], np.uint32), (n, 1))
+        fu = la.Fusion(voxel_size=0.01)
+        t0 = time.perf_counter()
+        rep = fu.integrate((v, f), sigma=0.001)
+        assert rep["duplicate_faces"] == n - 1
+        return time.perf_counter() - t0
+
+    timed(1000)  # warm up
+    small, big = timed(4000), timed(32000)
+    assert big < 24 * small + 0.5, (small, big)  # 8× the faces: linear, not 64×

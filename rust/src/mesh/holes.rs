@@ -63,6 +63,24 @@ pub fn small_hole_fills(
                 prevs[i] = prev(c);
             }
             let (nexts, prevs) = (&*nexts, &*prevs);
+            if k > 16 {
+                // many corners (a fan, or faces repeated thousands of times): count
+                // over sorted copies, k log k instead of the k² scan below
+                let (mut ns, mut ps) = (nexts.to_vec(), prevs.to_vec());
+                ns.sort_unstable();
+                ps.sort_unstable();
+                let mut e = Vec::new();
+                let mut i = 0;
+                while i < k {
+                    let b = ns[i];
+                    let run = ns[i..].partition_point(|&x| x == b);
+                    if run == 1 && b as usize != a && ps.binary_search(&b).is_err() {
+                        e.push((a as u32, b));
+                    }
+                    i += run;
+                }
+                return e;
+            }
             let mut e: Vec<(u32, u32)> = nexts
                 .iter()
                 .copied()

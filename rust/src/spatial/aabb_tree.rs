@@ -356,7 +356,11 @@ impl AabbTree {
                 for &t in &self.order[n.a as usize..(n.a + n.count) as usize] {
                     let [a, b, c] = self.triangle(t);
                     let r = closest_point_triangle(p, a, b, c);
-                    if r.dist2 < best_d2 || (r.dist2 == best_d2 && best.is_some_and(|h| t < h.face))
+                    // (`best.is_none()`: a point so far away that every squared
+                    // distance overflows to inf still gets its nearest triangle)
+                    if best.is_none()
+                        || r.dist2 < best_d2
+                        || (r.dist2 == best_d2 && best.is_some_and(|h| t < h.face))
                     {
                         best_d2 = r.dist2;
                         best = Some(ClosestHit {
