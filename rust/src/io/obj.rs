@@ -52,11 +52,24 @@ pub const MAX_MTL_BYTES: u64 = 16 << 20;
 pub fn read_side_file(dir: &Path, name: &Path, cap: u64) -> std::result::Result<Vec<u8>, String> {
     use std::io::Read as _;
     let shown = name.display();
-    if name.is_absolute() || name.components().any(|c| !matches!(c, std::path::Component::Normal(_) | std::path::Component::CurDir)) {
-        return Err(format!("'{shown}' is not a plain relative path inside the asset's folder"));
+    if name.is_absolute()
+        || name.components().any(|c| {
+            !matches!(
+                c,
+                std::path::Component::Normal(_) | std::path::Component::CurDir
+            )
+        })
+    {
+        return Err(format!(
+            "'{shown}' is not a plain relative path inside the asset's folder"
+        ));
     }
-    let root = std::fs::canonicalize(if dir.as_os_str().is_empty() { Path::new(".") } else { dir })
-        .map_err(|e| format!("folder of '{shown}': {e}"))?;
+    let root = std::fs::canonicalize(if dir.as_os_str().is_empty() {
+        Path::new(".")
+    } else {
+        dir
+    })
+    .map_err(|e| format!("folder of '{shown}': {e}"))?;
     let full = std::fs::canonicalize(root.join(name)).map_err(|e| format!("'{shown}': {e}"))?;
     if !full.starts_with(&root) {
         return Err(format!("'{shown}' leads outside the asset's folder"));
@@ -66,12 +79,17 @@ pub fn read_side_file(dir: &Path, name: &Path, cap: u64) -> std::result::Result<
         return Err(format!("'{shown}' is not a regular file"));
     }
     if meta.len() > cap {
-        return Err(format!("'{shown}' is {} bytes, more than the {cap}-byte limit", meta.len()));
+        return Err(format!(
+            "'{shown}' is {} bytes, more than the {cap}-byte limit",
+            meta.len()
+        ));
     }
     let f = std::fs::File::open(&full).map_err(|e| format!("'{shown}': {e}"))?;
     let mut out = Vec::with_capacity(meta.len() as usize);
     // take(cap + 1): a file that grows while being read is still bounded
-    f.take(cap + 1).read_to_end(&mut out).map_err(|e| format!("'{shown}': {e}"))?;
+    f.take(cap + 1)
+        .read_to_end(&mut out)
+        .map_err(|e| format!("'{shown}': {e}"))?;
     if out.len() as u64 > cap {
         return Err(format!("'{shown}' is more than the {cap}-byte limit"));
     }
@@ -497,7 +515,10 @@ pub fn parse_obj(text: &str, path: &str, dir: Option<&Path>) -> Result<ObjLoad> 
             }
             Err(e) => notes.push(format!(
                 "material library '{lib}' could not be read ({}); no material or texture",
-                side_note.borrow_mut().take().unwrap_or_else(|| e.to_string())
+                side_note
+                    .borrow_mut()
+                    .take()
+                    .unwrap_or_else(|| e.to_string())
             )),
         }
     }
@@ -848,10 +869,13 @@ mod tests {
 
     #[test]
     fn names_with_line_breaks_cannot_add_statements() {
-        let mut p = TriMesh::new(vec![[0.0; 3], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]], vec![[0, 1, 2]])
-            .unwrap()
-            .parts()
-            .clone();
+        let mut p = TriMesh::new(
+            vec![[0.0; 3], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]],
+            vec![[0, 1, 2]],
+        )
+        .unwrap()
+        .parts()
+        .clone();
         p.face_groups = Some(vec![0]);
         p.group_names = vec!["g1\nv 5 5 5".into()];
         p.material_name = Some("m\nmtllib /dev/zero".into());
@@ -873,16 +897,30 @@ mod tests {
         std::fs::write(dir.join("outside.mtl"), "newmtl a\nmap_Kd secret.png\n").unwrap();
         std::fs::write(sub.join("ok.mtl"), "newmtl a\nmap_Kd t.png\n").unwrap();
         let tri = "v 0 0 0\nv 1 0 0\nv 0 1 0\nusemtl a\nf 1 2 3\n";
-        for lib in ["/dev/zero", "../outside.mtl", "/etc/passwd", ".", "missing.mtl"] {
+        for lib in [
+            "/dev/zero",
+            "../outside.mtl",
+            "/etc/passwd",
+            ".",
+            "missing.mtl",
+        ] {
             let l = parse_obj(&format!("mtllib {lib}\n{tri}"), "x.obj", Some(&sub)).unwrap();
             assert_eq!(l.mesh.parts().texture, None, "{lib}");
-            assert!(l.notes.iter().any(|n| n.contains("could not be read")), "{lib}: {:?}", l.notes);
+            assert!(
+                l.notes.iter().any(|n| n.contains("could not be read")),
+                "{lib}: {:?}",
+                l.notes
+            );
         }
         #[cfg(unix)]
         {
             let _ = std::os::unix::fs::symlink(dir.join("outside.mtl"), sub.join("link.mtl"));
             let l = parse_obj(&format!("mtllib link.mtl\n{tri}"), "x.obj", Some(&sub)).unwrap();
-            assert!(l.notes.iter().any(|n| n.contains("outside")), "{:?}", l.notes);
+            assert!(
+                l.notes.iter().any(|n| n.contains("outside")),
+                "{:?}",
+                l.notes
+            );
         }
         let l = parse_obj(&format!("mtllib ok.mtl\n{tri}"), "x.obj", Some(&sub)).unwrap();
         assert_eq!(l.mesh.parts().texture.as_deref(), Some("t.png"));
