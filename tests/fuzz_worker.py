@@ -54,7 +54,7 @@ def readers() -> dict[str, Any]:
         "mesh": la.load_mesh,
         "skeleton": la.load_skeleton,
         "motion": load_motion,
-        "keyframes": keyframes.read,
+        "keyframes": keyframes.load,
         "gltf_mesh": gltf.load_skinned_mesh,
         "mhskel": lambda p: mhskel.load(p, vertices=np.zeros((20000, 3))),
         "bundle": load_bundle,

@@ -72,7 +72,7 @@ def _generated(folder: Path) -> list[tuple[str, Path]]:
     motion = load_motion(folder / "w.bvh")
     skeleton_json.save(motion.skeleton, folder / "s.json")
     out += [("skeleton", folder / "s.json"), ("cli_skeleton", folder / "s.json")]
-    keyframes.write(folder / "k.json", motion)
+    keyframes.save(motion, folder / "k.json")
     out.append(("keyframes", folder / "k.json"))
     save_bundle(Bundle(highres=mesh, control=mesh), folder / "m.lam")
     out.append(("bundle", folder / "m.lam"))

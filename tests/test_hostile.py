@@ -145,25 +145,24 @@ def _keyframes(tmp_path: Path, **over: object) -> Path:
 
 
 def test_keyframes_bounds_and_non_finite(tmp_path: Path) -> None:
-    from layeranim_rs.io import keyframes
 
-    assert keyframes.read(_keyframes(tmp_path)).frames == 31
+    assert la.load_motion(_keyframes(tmp_path)).frames == 31
     with pytest.raises(FormatError, match="MAX_FRAMES"):
-        keyframes.read(_keyframes(tmp_path, fps=1e9))
+        la.load_motion(_keyframes(tmp_path, fps=1e9))
     for root in (
         {"times": [0, 1], "translations": [[0, 0, 0], [1e400, 0, 0]]},
         {"times": [0, 10**400], "translations": [[0, 0, 0], [1, 0, 0]]},
     ):
         p = _keyframes(tmp_path, root=root)
         with pytest.raises(FormatError, match=str(p)):
-            keyframes.read(p)
+            la.load_motion(p)
     p = tmp_path / "nan.json"
     p.write_text(_keyframes(tmp_path).read_text().replace("[1, 0, 0]", "[NaN, 0, 0]"))
     with pytest.raises(FormatError, match="NaN"):
-        keyframes.read(p)
+        la.load_motion(p)
     p.write_text('{"a": ' * 100_000 + "1" + "}" * 100_000)
     with pytest.raises(FormatError, match="deeply"):
-        keyframes.read(p)
+        la.load_motion(p)
     with pytest.raises(FormatError, match="deeply"):
         la.io.skeleton_json.load(p)
 

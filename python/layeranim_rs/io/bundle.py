@@ -71,6 +71,8 @@ __all__ = [
 
 FORMAT = "layeranim-bundle"
 FORMAT_VERSION = 1
+#: the control-model deformers a bundle may name (the layered model runs each)
+DEFORMERS = ("joint_plane", "lbs", "dqs")
 SUPPORTED_VERSIONS = frozenset({1})
 MANIFEST = "manifest.json"
 MAX_MANIFEST_BYTES = 16 << 20
@@ -772,8 +774,6 @@ def _assemble(r: _Reader, m: dict[str, Any], values: dict[str, Any]) -> Bundle:
     deformer = m.get("deformer")
     if deformer is not None and not isinstance(deformer, str):
         raise r.err("manifest", f"{MANIFEST} 'deformer' must be a string or null")
-    from layeranim_rs.pipeline.layered import DEFORMERS
-
     if deformer is not None and deformer not in DEFORMERS:
         raise r.err("manifest", f"unknown deformer {deformer!r} (known: {', '.join(DEFORMERS)})")
     if skeleton is not None:

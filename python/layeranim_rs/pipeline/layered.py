@@ -23,10 +23,11 @@ import numpy as np
 import numpy.typing as npt
 
 import layeranim_rs as la
+from layeranim_rs.io import bundle as bundle_format
 from layeranim_rs.pipeline.fit import FitReport, fit_template
 from layeranim_rs.pipeline.library import Template, control_model, template
 
-DEFORMERS = ("joint_plane", "lbs", "dqs")
+DEFORMERS = bundle_format.DEFORMERS
 F32 = npt.NDArray[np.float32]
 
 

@@ -358,9 +358,11 @@ impl AabbTree {
                     let r = closest_point_triangle(p, a, b, c);
                     // (`best.is_none()`: a point so far away that every squared
                     // distance overflows to inf still gets its nearest triangle)
-                    if best.is_none()
-                        || r.dist2 < best_d2
-                        || (r.dist2 == best_d2 && best.is_some_and(|h| t < h.face))
+                    // (a degenerate triangle's NaN distance never wins)
+                    if !r.dist2.is_nan()
+                        && (best.is_none()
+                            || r.dist2 < best_d2
+                            || (r.dist2 == best_d2 && best.is_some_and(|h| t < h.face)))
                     {
                         best_d2 = r.dist2;
                         best = Some(ClosestHit {
