@@ -2,6 +2,8 @@
 
 Each benchmark is a module ``layeranim_rs.benchmarks.<name>`` with a ``main()`` that
 prints a Markdown table (peers measured in the same run). Without names, all run.
+Options after a single name go to that benchmark, e.g.
+``python -m layeranim_rs.bench deform-quality --model demo --clip walk.bvh``.
 """
 
 from __future__ import annotations
@@ -21,8 +23,25 @@ def available() -> list[str]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     # `deform-quality` and `deform_quality` name the same module
-    names = [n.replace("-", "_") for n in (sys.argv[1:] if argv is None else argv)]
+    args = list(sys.argv[1:] if argv is None else argv)
     known = available()
+    # `NAME ARGS...`: the arguments after the names (from the first one that names no
+    # benchmark) go to that single benchmark's main()
+    first = next(
+        (
+            i
+            for i, a in enumerate(args)
+            if a not in ("-h", "--help") and a.replace("-", "_") not in known
+        ),
+        None,
+    )
+    opts: list[str] = []
+    if first is not None and first > 0:
+        args, opts = args[:first], args[first:]
+    names = [n.replace("-", "_") for n in args]
+    if opts and len(names) != 1:
+        print("arguments go to one benchmark: NAME ARG...")
+        return 2
     if any(n in ("-h", "--help") for n in names):
         print(__doc__.strip())
         print("\navailable:", ", ".join(known))
@@ -33,7 +52,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     for name in names or known:
         print(f"## {name}\n")
-        importlib.import_module(f"layeranim_rs.benchmarks.{name}").main()
+        main = importlib.import_module(f"layeranim_rs.benchmarks.{name}").main
+        main(opts) if opts else main()
         print()
     return 0
 

@@ -12,7 +12,13 @@ the joint-plane (point-to-line) deformer, linear-blend and dual-quaternion skinn
    largest edge stretch and volume range over the clip, torso vertices attached to an
    arm segment.
 
-``python -m layeranim_rs.benchmarks.deform_quality [DATA_DIR]`` prints Markdown tables.
+3. Any model on any clip (``--model demo|makehuman|BUNDLE --clip FILE...``): per clip ×
+   model × deformer, the worst control and high-res edge stretch, their ratio, the
+   control volume range and NaN frames; per model, the high-res vertices bound by the
+   fallback and the high-res edges spanning control triangles that share no vertex.
+
+``python -m layeranim_rs.bench deform-quality [DATA_DIR] [--model M]... [--clip FILE...]``
+prints Markdown tables.
 """
 
 from __future__ import annotations
@@ -22,6 +28,7 @@ import os
 import re
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -34,6 +41,7 @@ from layeranim_rs._core import (
     Pose,
     Skeleton,
     SkeletonBinding,
+    SurfaceBinding,
     TriMesh,
 )
 
@@ -295,11 +303,216 @@ def body_figures(data: Path, frames: int | None = None) -> dict[str, dict[str, f
     return res
 
 
+# ------------------------------------------------------- any model × any clip
+
+MODELS = ("demo", "makehuman")
+
+
+@dataclass
+class BenchModel:
+    """A control model with its skeleton binding, optional high-res layer, and the
+    LBS/DQS peers."""
+
+    name: str
+    control: TriMesh
+    skeleton: Skeleton
+    binding: SkeletonBinding
+    lbs: LinearBlendSkinning
+    dqs: DualQuaternionSkinning
+    highres: TriMesh | None = None
+    surface: SurfaceBinding | None = None
+
+
+def load_bench_model(spec: str, data: Path) -> BenchModel:
+    """``demo`` (the demo's subject with the library biped fitted, as ``layeranim
+    demo`` builds it but without the simulated scan), ``makehuman`` (the MakeHuman
+    body, no high-res layer; LBS/DQS with its artist weights) or a ``.lam`` bundle."""
+    if spec == "demo":
+        from layeranim_rs.pipeline.layered import build
+        from layeranim_rs.pipeline.library import demo_subject
+
+        subject, _ = demo_subject()
+        m, _rep = build(subject, library="biped")
+        b = m.skeleton_binding
+        return BenchModel(
+            "demo",
+            m.control,
+            m.skeleton,
+            b,
+            LinearBlendSkinning.from_binding(b),
+            DualQuaternionSkinning.from_binding(b),
+            m.highres,
+            m.surface_binding,
+        )
+    if spec == "makehuman":
+        body, skel, joints, weights = makehuman(data)
+        b = SkeletonBinding.bind(body, skel)
+        return BenchModel(
+            "makehuman",
+            body,
+            skel,
+            b,
+            LinearBlendSkinning(body, skel, joints, weights),
+            DualQuaternionSkinning(body, skel, joints, weights),
+        )
+    from layeranim_rs.pipeline.bundle import load_bundle
+    from layeranim_rs.pipeline.layered import from_bundle
+
+    m = from_bundle(load_bundle(spec), spec)
+    b = m.skeleton_binding
+    return BenchModel(
+        Path(spec).name,
+        m.control,
+        m.skeleton,
+        b,
+        LinearBlendSkinning.from_binding(b),
+        DualQuaternionSkinning.from_binding(b),
+        m.highres,
+        m.surface_binding,
+    )
+
+
+def default_clips(data: Path) -> list[Path]:
+    """Every ``.bvh`` under ``DATA/mocap_bvh`` and the bundled CMU walk."""
+    from layeranim_rs.pipeline.demo import WALK, bundled
+
+    return [*sorted((data / "mocap_bvh").rglob("*.bvh")), bundled(WALK)]
+
+
+def seam_edges(surface: SurfaceBinding, highres: TriMesh, control: TriMesh) -> int:
+    """High-res edges whose two vertices are bound to control triangles that share
+    no vertex (a tear where the two normal volumes are not adjacent)."""
+    e = edges(highres)
+    t = surface.faces.astype(np.int64)
+    ta, tb = t[e[:, 0]], t[e[:, 1]]
+    diff = ta != tb
+    cf = control.faces.astype(np.int64)
+    fa, fb = cf[ta[diff]], cf[tb[diff]]
+    share = (fa[:, :, None] == fb[:, None, :]).any(axis=(1, 2))
+    return int(np.sum(~share))
+
+
+def clip_rows(
+    model: BenchModel, clip: Path, fps: float = 30.0
+) -> list[tuple[str, int, int, float, float, float, float]]:
+    """Per deformer: (name, frames, NaN frames, control worst stretch, high-res worst
+    stretch (nan without a high-res layer), smallest and largest control volume)."""
+    from layeranim_rs.motion import load_motion
+    from layeranim_rs.retarget import retarget
+
+    motion = load_motion(clip)
+    if list(motion.skeleton.names) != list(model.skeleton.names):
+        motion = retarget(motion, model.skeleton)
+    step = max(1, round(motion.fps / fps))
+    frames = range(0, motion.frames, step)
+    rest_c = model.control.vertices.astype(np.float64)
+    e_c = edges(model.control)
+    cbuf = np.empty((model.control.n_vertices, 3), np.float32)
+    hi = model.highres
+    if hi is not None:
+        rest_h = hi.vertices.astype(np.float64)
+        e_h = edges(hi)
+        hbuf = np.empty((hi.n_vertices, 3), np.float32)
+    rows = []
+    for name, d in (("joint-plane", model.binding), ("LBS", model.lbs), ("DQS", model.dqs)):
+        nan, sc, sh, vols = 0, 1.0, 1.0, []
+        for f in frames:
+            d.deform_into(motion.pose(f), cbuf)
+            if not np.isfinite(cbuf).all():
+                nan += 1
+                continue
+            sc = max(sc, edge_stretch(rest_c, cbuf.astype(np.float64), e_c))
+            vols.append(volume_ratio(model.control, cbuf))
+            if hi is not None and model.surface is not None:
+                model.surface.deform_into(cbuf, hbuf)
+                if not np.isfinite(hbuf).all():
+                    nan += 1
+                    continue
+                sh = max(sh, edge_stretch(rest_h, hbuf.astype(np.float64), e_h))
+        rows.append(
+            (
+                name,
+                len(frames),
+                nan,
+                sc,
+                sh if hi is not None else float("nan"),
+                min(vols) if vols else float("nan"),
+                max(vols) if vols else float("nan"),
+            )
+        )
+    return rows
+
+
+def any_data(models: list[str], clips: list[Path], data: Path, fps: float) -> None:
+    """Print the per clip × model × deformer table."""
+    for spec in models:
+        t = time.perf_counter()
+        m = load_bench_model(spec, data)
+        line = (
+            f"### {m.name}: control {m.control.n_vertices:,} vertices / {m.control.n_faces:,} faces"
+        )
+        if m.highres is not None and m.surface is not None:
+            r = m.surface.report()
+            line += (
+                f"; high-res {m.highres.n_vertices:,} vertices, fallback {r['fallback']:,}, "
+                f"worst fallback residual {r['max_fallback_residual']:.3g}, edges spanning "
+                f"non-adjacent control triangles {seam_edges(m.surface, m.highres, m.control):,}"
+            )
+        print(line + f" (built in {time.perf_counter() - t:.1f} s)\n")
+        print(
+            "| clip | deformer | frames | NaN frames | control worst stretch | "
+            "high-res worst stretch | ratio | control volume range |"
+        )
+        print("|---|---|---:|---:|---:|---:|---:|---|")
+        for clip in clips:
+            for name, nf, nan, sc, sh, v0, v1 in clip_rows(m, clip, fps):
+                print(
+                    f"| {clip.name} | {name} | {nf} | {nan} | {sc:.3f} | {sh:.3f} | "
+                    f"{sh / sc:.3f} | {v0:.3f}–{v1:.3f} |",
+                    flush=True,
+                )
+        print()
+
+
+def _parser() -> Any:
+    import argparse
+
+    p = argparse.ArgumentParser(
+        prog="python -m layeranim_rs.bench deform-quality",
+        description="Deformation quality of the joint-plane deformer, LBS and DQS. Without "
+        "--model: the cylinder figures and the MakeHuman body on the CMU walk. With --model: "
+        "per model × clip, the worst control and high-res edge stretch, their ratio, the "
+        "control volume range and NaN frames.",
+    )
+    p.add_argument("data", nargs="?", help="shared data folder (default ../shared/data)")
+    p.add_argument(
+        "--model",
+        action="append",
+        metavar="demo|makehuman|BUNDLE",
+        help="a model: demo, makehuman or a .lam bundle (repeatable)",
+    )
+    p.add_argument(
+        "--clip",
+        nargs="+",
+        type=Path,
+        metavar="FILE",
+        help="motion clips (.bvh/.json); default every shared clip and the bundled walk",
+    )
+    p.add_argument("--fps", type=float, default=30.0, help="frames sampled per second (30)")
+    return p
+
+
 def main(argv: list[str] | None = None) -> None:
-    """``argv``: ``[DATA_DIR]`` (default ``$LAYERANIM_SHARED_DATA``, else
-    ``../shared/data`` beside the checkout). ``python -m layeranim_rs.bench`` calls it
-    without arguments."""
-    argv = [] if argv is None else argv
+    """``argv``: ``[DATA_DIR] [--model M]... [--clip FILE...]`` (data default
+    ``$LAYERANIM_SHARED_DATA``, else ``../shared/data`` beside the checkout).
+    ``python -m layeranim_rs.bench`` calls it without arguments."""
+    args = _parser().parse_args([] if argv is None else argv)
+    env = os.environ.get("LAYERANIM_SHARED_DATA")
+    default = Path(env) if env else Path(__file__).resolve().parents[3].parent / "shared" / "data"
+    data = Path(args.data) if args.data else default
+    if args.model:
+        any_data(args.model, args.clip or default_clips(data), data, args.fps)
+        return
     mesh, skel = cylinder()
     figs = {n: cylinder_figures(d, mesh, skel) for n, d in cylinder_deformers(mesh, skel).items()}
     print(
@@ -310,9 +523,6 @@ def main(argv: list[str] | None = None) -> None:
         )
     )
     print()
-    env = os.environ.get("LAYERANIM_SHARED_DATA")
-    default = Path(env) if env else Path(__file__).resolve().parents[3].parent / "shared" / "data"
-    data = Path(argv[0]) if argv else default
     need = [
         data / "makehuman" / "base.obj",
         data / "makehuman" / "default.mhskel",
