@@ -413,3 +413,69 @@ def test_deform_into_from_several_python_threads(sphere_case) -> None:
         list(pool.map(lambda k: [b.deform_into(frames[k], outs[k]) for _ in range(20)], range(8)))
     for f, o in zip(frames, outs, strict=True):
         np.testing.assert_array_equal(o, b.deform(f))
+
+
+# ---------------------------------------------------------------- defective controls
+
+
+def defective(mesh: TriMesh, faces: int, holes: int = 3, flip_every: int = 9) -> TriMesh:
+    """A decimated scan as a control: ``la.decimate`` to ``faces``, ``holes`` holes cut
+    (the faces around evenly spaced vertices removed) and every ``flip_every``-th face
+    wound the wrong way."""
+    c = la.decimate(mesh, target_faces=faces)
+    f = c.faces.copy()
+    centres = np.linspace(0, c.n_vertices - 1, holes + 2, dtype=np.int64)[1:-1]
+    keep = ~np.isin(f, centres).any(axis=1)
+    f = f[keep]
+    f[::flip_every] = f[::flip_every, ::-1]
+    return TriMesh(c.vertices, np.ascontiguousarray(f))
+
+
+def rule_bound(high: TriMesh, control: TriMesh, b: SurfaceBinding) -> np.ndarray:
+    """Per vertex the validity rule's bound 2·e + h_T for its bound triangle."""
+    _, closest, _ = la.AabbTree(control).closest_points(high.vertices)
+    e = np.linalg.norm(high.vertices.astype(np.float64) - closest, axis=1)
+    v = control.vertices.astype(np.float64)[control.faces.astype(np.int64)]
+    h = np.max(np.linalg.norm(v - np.roll(v, 1, axis=1), axis=2), axis=1)
+    return 2.0 * e + h[b.faces]
+
+
+def test_far_roots_on_a_decimated_scan_with_holes_and_flips_are_counted(shared_data: Path) -> None:
+    bunny = la.load_mesh(need(shared_data / "bunny_reference" / "bun_zipper_res2.ply"))
+    control = defective(bunny, 600)
+    topo = control.topology()
+    assert len(topo["boundary_loops"]) >= 3
+    plain = SurfaceBinding.bind(bunny, control, validity=False, seams=False)
+    far = np.abs(plain.offsets) > rule_bound(bunny, control, plain) * (1 + 1e-6)
+    assert far.sum() > 0  # the plain rule maps some vertices far: the test can fail
+    b = SurfaceBinding.bind(bunny, control, seams=False)
+    r = b.report()
+    fb = np.zeros(bunny.n_vertices, bool)
+    fb[b.fallback_vertices] = True
+    bad = ~fb & (np.abs(b.offsets) > rule_bound(bunny, control, b) * (1 + 1e-6))
+    assert not bad.any(), f"{bad.sum()} vertices break the rule without being fallbacks"
+    assert r["fallback"] == fb.sum() > 0 and r["rule_rejected"] >= 1
+    # rest exactness for every vertex, fallbacks included, up to the reported residual
+    err = np.linalg.norm(b.deform(control.vertices) - bunny.vertices, axis=1)
+    assert err[~fb].max() <= 1e-5 * bunny.diagonal()
+    assert err.max() <= r["max_fallback_residual"] + 1e-5 * bunny.diagonal()
+    exact = err[fb] <= 1e-5 * bunny.diagonal()
+    assert exact.mean() > 0.9, f"only {exact.mean():.0%} of the fallbacks are exact at rest"
+
+
+def test_seam_relabelling_is_exact_at_rest_deterministic_and_removes_seams(
+    shared_data: Path,
+) -> None:
+    bunny = la.load_mesh(need(shared_data / "bunny_reference" / "bun_zipper_res2.ply"))
+    control = defective(bunny, 300, holes=0, flip_every=10**9)
+    off = SurfaceBinding.bind(bunny, control, seams=False)
+    on = SurfaceBinding.bind(bunny, control)
+    r = on.report()
+    assert r["seam_edges_before"] == off.report()["seam_edges_after"]
+    assert r["seam_edges_after"] <= r["seam_edges_before"]
+    if r["seam_edges_before"]:
+        assert r["seam_relabelled"] > 0 and r["seam_edges_after"] < r["seam_edges_before"]
+    assert max_err(on.deform(control.vertices), bunny.vertices) <= 1e-5 * bunny.diagonal()
+    again = SurfaceBinding.bind(bunny, control)
+    np.testing.assert_array_equal(again.faces, on.faces)
+    np.testing.assert_array_equal(again.offsets, on.offsets)

@@ -134,7 +134,12 @@ def decimate_mesh(
 class SurfaceBinding:
     @staticmethod
     def bind(
-        highres: TriMesh, control: TriMesh, eps: float = 1e-9, window: float | None = None
+        highres: TriMesh,
+        control: TriMesh,
+        eps: float = 1e-9,
+        window: float | None = None,
+        validity: bool = True,
+        seams: bool = True,
     ) -> SurfaceBinding: ...
     @staticmethod
     def from_arrays(

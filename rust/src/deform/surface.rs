@@ -21,6 +21,7 @@ use rayon::prelude::*;
 
 use crate::error::{Error, Result};
 use crate::mapping::point_to_surface::{map_points, ControlSurface, MapOptions, MappingReport};
+use crate::mapping::seams::{relabel, seam_edge_count};
 use crate::math::Vec3A;
 use crate::mesh::{vertex_normals_into, Topology, TriMesh, VertexFaces};
 
@@ -70,10 +71,43 @@ pub struct SurfaceBinding {
 const CHUNK: usize = 1 << 14;
 
 impl SurfaceBinding {
-    /// Bind `highres` (`#V × 3` positions) to `control` (SPEC §2.2).
+    /// Bind the high-res mesh `highres` to `control` (SPEC §2.2), with the
+    /// seam-consistent relabelling over its edges when `opts.seams`
+    /// ([`crate::mapping::seams`]).
+    pub fn bind_mesh(highres: &TriMesh, control: &TriMesh, opts: &MapOptions) -> Result<Self> {
+        Self::bind_with(highres.vertices(), Some(highres.faces()), control, opts)
+    }
+
+    /// Bind the points `highres` (`#V × 3` positions) to `control` (SPEC §2.2): no
+    /// edges, so no seam relabelling.
     pub fn bind(highres: &[[f32; 3]], control: &TriMesh, opts: &MapOptions) -> Result<Self> {
+        Self::bind_with(highres, None, control, opts)
+    }
+
+    fn bind_with(
+        highres: &[[f32; 3]],
+        faces: Option<&[[u32; 3]]>,
+        control: &TriMesh,
+        opts: &MapOptions,
+    ) -> Result<Self> {
         let surface = ControlSurface::new(control)?;
-        let (points, mut report) = map_points(&surface, highres, opts)?;
+        let (mut points, mut report) = map_points(&surface, highres, opts)?;
+        if let Some(faces) = faces.filter(|_| opts.seams) {
+            let seams = relabel(&surface, control.faces(), highres, faces, &mut points);
+            report.seam_edges_before = seams.before;
+            report.seam_edges_after = seams.after;
+            report.seam_relabelled = seams.relabelled;
+            if seams.relabelled > 0 {
+                report.per_triangle.iter_mut().for_each(|c| *c = 0);
+                for s in &points {
+                    report.per_triangle[s.face as usize] += 1;
+                }
+            }
+        } else if let Some(faces) = faces {
+            let n = seam_edge_count(control.faces(), faces, &points);
+            report.seam_edges_before = n;
+            report.seam_edges_after = n;
+        }
         let binds: Vec<Bind> = points
             .par_iter()
             .with_min_len(CHUNK)
@@ -178,6 +212,7 @@ impl SurfaceBinding {
             control_isolated_vertices: topo.isolated_vertices,
             control_boundary_edges: topo.boundary_edges,
             control_non_manifold_edges: topo.non_manifold_edges.len(),
+            ..Default::default()
         };
         Ok(SurfaceBinding {
             control_faces: control.faces().to_vec(),

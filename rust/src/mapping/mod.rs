@@ -6,7 +6,9 @@ pub mod diagnostic;
 pub mod point_to_line;
 pub mod point_to_surface;
 mod seam_blend;
+pub mod seams;
 
 pub use diagnostic::{face_colours, triangle_colour};
 pub use point_to_line::{BindReport, Constraint, Pair, SkeletonBinding, Term};
+pub use seams::SeamReport;
 pub use point_to_surface::{map_points, ControlSurface, MapOptions, MappingReport, SurfacePoint};

@@ -18,6 +18,23 @@
 //! control's size): where converging normals make the offset triangle degenerate
 //! (their focal point) the cubic vanishes without `P` lying in `T(d)`.
 //!
+//! **Validity rule (SPEC §2.2, amended).** A root `(T, d)` must also agree with the
+//! local geometry: `|d| ≤ VALID_FACTOR · e + h_T`, where `e` is the Euclidean distance
+//! from `P` to the control surface and `h_T` the longest edge of `T` (the local
+//! feature size). Since `|P − S| ≤ |d|`, `|d|` is never below `e`; a sound normal
+//! field gives `|d| ≈ e / |N|` with `|N|` near 1 (≥ 1/√3 even on a cube), while a
+//! hole, a flipped face or a normal field folding far from the surface lets a
+//! triangle capture `P` with `|d|` many times `e`. Such roots are skipped: the
+//! point takes the valid root of smallest `|d|` among the others, or the counted
+//! fallback. `e` is computed only when `|d| > h_T` (then the rule can fail), so a
+//! clean control costs nothing extra.
+//!
+//! The fallback is exact at rest where it can be: in the closest triangle it takes
+//! the root of the cubic within the rule's bound whose barycentrics extrapolate by
+//! at most [`FALLBACK_EXTRAPOLATION`] (`P` given back exactly, and moved rigidly by a
+//! rigid motion); only where no such root exists does it keep the least-squares `d`
+//! at the closest point, whose residual the report gives.
+//!
 //! Every point is mapped independently, so the result is the same for any number of
 //! threads; ties in `|d|` go to the lower triangle index.
 
@@ -36,6 +53,12 @@ pub struct MapOptions {
     pub eps: f64,
     /// first search window for `|d|`; `None`: twice the mean control edge length
     pub initial_window: Option<f64>,
+    /// apply the validity rule (module docs; default true). Off: the paper's plain
+    /// smallest-`|d|` rule, for comparison
+    pub validity: bool,
+    /// relabel vertices on seam edges ([`crate::mapping::seams`]; default true;
+    /// needs the high-res faces: `SurfaceBinding::bind_mesh`)
+    pub seams: bool,
 }
 
 impl Default for MapOptions {
@@ -43,6 +66,8 @@ impl Default for MapOptions {
         MapOptions {
             eps: 1e-9,
             initial_window: None,
+            validity: true,
+            seams: true,
         }
     }
 }
@@ -77,6 +102,16 @@ pub struct MappingReport {
     pub max_abs_d: f64,
     /// the largest `|P − (S + d N)|` over the fallback points (0 when none)
     pub max_fallback_residual: f64,
+    /// points whose smallest-`|d|` root broke the validity rule (module docs); they
+    /// took the smallest valid root or, failing that, the fallback
+    pub rule_rejected: usize,
+    /// high-res edges joining control triangles that share no vertex, before the
+    /// seam relabelling (0 when bound without faces)
+    pub seam_edges_before: usize,
+    /// the same after it
+    pub seam_edges_after: usize,
+    /// vertices the seam relabelling moved to another triangle
+    pub seam_relabelled: usize,
     /// points bound to each control triangle: `#F_control`
     pub per_triangle: Vec<u32>,
     /// control vertices used by no face (harmless; they get a zero normal)
@@ -94,6 +129,9 @@ pub struct ControlSurface {
     tree: AabbTree,
     tris: Vec<NvTriangle>,
     slabs: Vec<Slab>,
+    /// longest edge of each triangle: the local feature size of the validity rule
+    feature: Vec<f64>,
+    max_feature: f64,
     normals: Vec<[f32; 3]>,
     n_vertices: usize,
     window0: f64,
@@ -128,6 +166,15 @@ impl ControlSurface {
         let tris = nv_triangles(v, f, &normals);
         let slabs = tris.iter().map(Slab::new).collect();
         let tree = AabbTree::build(v, f)?;
+        let feature: Vec<f64> = tris
+            .iter()
+            .map(|t: &NvTriangle| {
+                t.e1.length()
+                    .max(t.e2.length())
+                    .max((t.e2 - t.e1).length())
+            })
+            .collect();
+        let max_feature = feature.iter().copied().fold(0.0, f64::max);
         let topo = Topology::new(v.len(), f);
         let mean_edge = f
             .iter()
@@ -147,6 +194,8 @@ impl ControlSurface {
             tree,
             tris,
             slabs,
+            feature,
+            max_feature,
             normals,
             n_vertices: v.len(),
             window0: (2.0 * mean_edge).max(f64::MIN_POSITIVE),
@@ -177,7 +226,7 @@ impl ControlSurface {
     /// exact branch-and-bound over the tree; ties go to the lower triangle index.
     /// Returns `(face, α, β, d)`.
     pub fn map_in_window(&self, p: DVec3, window: f64, eps: f64) -> Option<(u32, f64, f64, f64)> {
-        self.search(p, window, eps, None)
+        self.search(p, window, eps, None, None)
     }
 
     /// Branch-and-bound from an optional known valid candidate (which sets the radius).
@@ -187,8 +236,10 @@ impl ControlSurface {
         window: f64,
         eps: f64,
         start: Option<(u32, f64, f64, f64)>,
+        distance: Option<f64>,
     ) -> Option<(u32, f64, f64, f64)> {
         let mut best = start;
+        let feature = &self.feature;
         let (tris, slabs) = (&self.tris, &self.slabs);
         let radius = best.map_or(window, |b| b.3.abs());
         self.tree.nearest_first(p, radius, |f, _| {
@@ -201,6 +252,10 @@ impl ControlSurface {
                 // converging normals) can pass the barycentric test without P lying in
                 // T(d): accept only roots that give P back
                 if !self.gives_back(f, c, p) {
+                    return bound;
+                }
+                // with the point's distance to the surface known: the validity rule
+                if distance.is_some_and(|e| c.d.abs() > VALID_FACTOR * e + feature[f as usize]) {
                     return bound;
                 }
                 let better = match best {
@@ -238,48 +293,134 @@ impl ControlSurface {
         hint: Option<u32>,
         opts: &MapOptions,
     ) -> (SurfacePoint, bool) {
+        let (sp, grown, _) = self.map_checked(p, hint, opts);
+        (sp, grown)
+    }
+
+    /// [`ControlSurface::map_hinted`], also telling whether the smallest-`|d|` root
+    /// broke the validity rule (module docs).
+    pub fn map_checked(
+        &self,
+        p: DVec3,
+        hint: Option<u32>,
+        opts: &MapOptions,
+    ) -> (SurfacePoint, bool, bool) {
         let cap = 4.0 * self.diagonal + (p - self.centre).length();
-        let mut w = opts.initial_window.unwrap_or(self.window0).min(cap);
-        let found = |r: Option<(u32, f64, f64, f64)>| {
-            r.map(|(face, alpha, beta, d)| SurfacePoint {
-                face,
-                alpha,
-                beta,
-                d,
-                fallback: false,
-            })
+        let w0 = opts.initial_window.unwrap_or(self.window0).min(cap);
+        let (raw, grown) = self.smallest_root(p, hint, w0, cap, opts.eps);
+        if !opts.validity {
+            let sp = raw.map_or_else(
+                || self.fallback(p),
+                |(face, alpha, beta, d)| SurfacePoint {
+                    face,
+                    alpha,
+                    beta,
+                    d,
+                    fallback: false,
+                },
+            );
+            return (sp, grown, false);
+        }
+        let found = |(face, alpha, beta, d): (u32, f64, f64, f64)| SurfacePoint {
+            face,
+            alpha,
+            beta,
+            d,
+            fallback: false,
         };
+        match raw {
+            // |d| within the local feature size: valid whatever the distance
+            Some(r) if r.3.abs() <= self.feature[r.0 as usize] => (found(r), grown, false),
+            _ => {
+                let hit = self.tree.closest_point(p).expect("control mesh has faces");
+                let e = (p - hit.point).length();
+                if let Some(r) = raw {
+                    if r.3.abs() <= VALID_FACTOR * e + self.feature[r.0 as usize] {
+                        return (found(r), grown, false);
+                    }
+                    // the smallest root broke the rule: the smallest valid one, if any
+                    let w = (VALID_FACTOR * e + self.max_feature).min(cap);
+                    if let Some(v) = self.search(p, w, opts.eps, None, Some(e)) {
+                        return (found(v), grown, true);
+                    }
+                }
+                (self.fallback_at(p, hit, e), grown, raw.is_some())
+            }
+        }
+    }
+
+    /// The valid normal-volume root of smallest `|d|` (no validity rule), with the
+    /// window growing from `w` to `cap`; tells whether it grew.
+    fn smallest_root(
+        &self,
+        p: DVec3,
+        hint: Option<u32>,
+        mut w: f64,
+        cap: f64,
+        eps: f64,
+    ) -> (Option<(u32, f64, f64, f64)>, bool) {
         if let Some(f) = hint.filter(|&f| (f as usize) < self.tris.len()) {
-            if self.slabs[f as usize].may_hold(p, w, opts.eps) {
+            if self.slabs[f as usize].may_hold(p, w, eps) {
                 if let Some(c) = self.tris[f as usize]
-                    .map(p, w, opts.eps)
+                    .map(p, w, eps)
                     .filter(|c| self.gives_back(f, *c, p))
                 {
                     let start = Some((f, c.alpha, c.beta, c.d));
-                    if let Some(sp) = found(self.search(p, w, opts.eps, start)) {
-                        return (sp, false);
+                    if let Some(r) = self.search(p, w, eps, start, None) {
+                        return (Some(r), false);
                     }
                 }
             }
         }
         let mut grown = false;
         loop {
-            if let Some(sp) = found(self.search(p, w, opts.eps, None)) {
-                return (sp, grown);
+            if let Some(r) = self.search(p, w, eps, None, None) {
+                return (Some(r), grown);
             }
             if w >= cap {
-                break;
+                return (None, grown);
             }
             w = (2.0 * w).min(cap);
             grown = true;
         }
-        (self.fallback(p), grown)
     }
 
-    /// The Euclidean fallback: closest point `S` on the control mesh, `d` by least
+    /// The root of `p` in triangle `f` that the validity rule accepts (distance `e`
+    /// to the surface), with barycentrics `≥ −eps`, giving `p` back; `None` if none.
+    pub(crate) fn valid_root_in(&self, f: u32, p: DVec3, e: f64, eps: f64) -> Option<(f64, f64, f64)> {
+        let t = self.tris.get(f as usize)?;
+        let w = VALID_FACTOR * e + self.feature[f as usize];
+        t.map(p, w, eps)
+            .filter(|c| self.gives_back(f, *c, p))
+            .map(|c| (c.alpha, c.beta, c.d))
+    }
+
+    /// Euclidean distance from `p` to the control surface.
+    pub(crate) fn distance(&self, p: DVec3) -> f64 {
+        let hit = self.tree.closest_point(p).expect("control mesh has faces");
+        (p - hit.point).length()
+    }
+
+    /// The counted fallback (module docs): exact at rest in the closest triangle
+    /// where a root within the rule's bound extrapolates by at most
+    /// [`FALLBACK_EXTRAPOLATION`], else the closest point `S` with `d` by least
     /// squares along the interpolated normal at `S` (0 where that normal vanishes).
     pub fn fallback(&self, p: DVec3) -> SurfacePoint {
         let hit = self.tree.closest_point(p).expect("control mesh has faces");
+        let e = (p - hit.point).length();
+        self.fallback_at(p, hit, e)
+    }
+
+    fn fallback_at(&self, p: DVec3, hit: crate::spatial::ClosestHit, e: f64) -> SurfacePoint {
+        if let Some((alpha, beta, d)) = self.valid_root_in(hit.face, p, e, FALLBACK_EXTRAPOLATION) {
+            return SurfacePoint {
+                face: hit.face,
+                alpha,
+                beta,
+                d,
+                fallback: true,
+            };
+        }
         let t = &self.tris[hit.face as usize];
         let g = 1.0 - hit.alpha - hit.beta;
         let n = t.na + t.f1 * hit.beta + t.f2 * g;
@@ -391,6 +532,14 @@ pub fn nv_triangles(
 
 const GRAIN: usize = 1024;
 
+/// The validity rule's factor: a root is valid when `|d| ≤ VALID_FACTOR · e + h_T`
+/// (`e`: Euclidean distance to the control surface, `h_T`: the root triangle's
+/// longest edge). 2 leaves room for `|N|` down to 1/2 at the full distance.
+pub const VALID_FACTOR: f64 = 2.0;
+
+/// How far the barycentrics of an exact fallback may extrapolate (`≥ −0.5`).
+pub const FALLBACK_EXTRAPOLATION: f64 = 0.5;
+
 /// Map every point of `points` (`#P × 3`) onto `control` (SPEC §2.2), in parallel;
 /// the result does not depend on the thread count. Errors on an empty point set or
 /// a non-finite point (naming its row).
@@ -432,14 +581,14 @@ pub fn map_points(
         d: 0.0,
         fallback: true,
     };
-    let mut mapped = vec![(blank, false); points.len()];
+    let mut mapped = vec![(blank, false, false); points.len()];
     mapped
         .par_chunks_mut(GRAIN)
         .zip(points.par_chunks(GRAIN))
         .for_each(|(out, pts)| {
             let mut hint = None;
             for (o, p) in out.iter_mut().zip(pts) {
-                *o = control.map_hinted(dv(*p), hint, opts);
+                *o = control.map_checked(dv(*p), hint, opts);
                 hint = (!o.0.fallback).then_some(o.0.face);
             }
         });
@@ -452,7 +601,8 @@ pub fn map_points(
         ..Default::default()
     };
     let mut out = Vec::with_capacity(mapped.len());
-    for (i, (s, grown)) in mapped.into_iter().enumerate() {
+    for (i, (s, grown, rejected)) in mapped.into_iter().enumerate() {
+        report.rule_rejected += rejected as usize;
         report.per_triangle[s.face as usize] += 1;
         report.max_abs_d = report.max_abs_d.max(s.d.abs());
         report.window_grown += grown as usize;
@@ -747,6 +897,58 @@ pub(crate) mod tests {
         assert!(sp
             .iter()
             .all(|s| s.alpha.is_finite() && s.beta.is_finite() && s.d.is_finite()));
+    }
+
+    /// An icosphere with a hole (faces around one vertex removed) and every 7th face
+    /// flipped: the normal field folds, far roots appear.
+    fn defective_sphere() -> TriMesh {
+        let s = icosphere(1.0, 2);
+        let f: Vec<[u32; 3]> = s
+            .faces()
+            .iter()
+            .enumerate()
+            .filter(|(_, t)| !t.contains(&0))
+            .map(|(i, t)| if i % 7 == 3 { [t[0], t[2], t[1]] } else { *t })
+            .collect();
+        TriMesh::new(s.vertices().to_vec(), f).unwrap()
+    }
+
+    #[test]
+    fn far_roots_on_a_defective_control_are_counted_fallbacks() {
+        let m = defective_sphere();
+        let c = ControlSurface::new(&m).unwrap();
+        let mut r = rng(3);
+        let pts: Vec<[f32; 3]> = (0..4000)
+            .map(|_| {
+                let q = DVec3::new(r() - 0.5, r() - 0.5, r() - 0.5).normalize()
+                    * (0.85 + 0.3 * r());
+                q.as_vec3().to_array()
+            })
+            .collect();
+        let plain = MapOptions {
+            validity: false,
+            ..Default::default()
+        };
+        let (off, _) = map_points(&c, &pts, &plain).unwrap();
+        let (on, rep) = map_points(&c, &pts, &MapOptions::default()).unwrap();
+        let mut broke = 0;
+        for ((a, b), p) in off.iter().zip(&on).zip(&pts) {
+            let p = dv(*p);
+            let e = c.distance(p);
+            let rule = |s: &SurfacePoint| s.d.abs() <= VALID_FACTOR * e + c.feature[s.face as usize];
+            broke += (!a.fallback && !rule(a)) as usize;
+            // every root kept passes the rule; the rest are counted fallbacks
+            assert!(b.fallback || rule(b), "{b:?} e {e}");
+            // exact at rest wherever an exact fallback exists
+            let res = (c.point(b) - p).length();
+            assert!(res <= rep.max_fallback_residual + 1e-9);
+            if !b.fallback {
+                assert!(res < 1e-9);
+            }
+        }
+        assert!(broke > 0, "the plain rule found no far root: the test control is too clean");
+        assert!(rep.rule_rejected >= broke.min(1) && rep.fallback > 0);
+        assert_eq!(rep.fallback + rep.inside, pts.len());
     }
 
     #[test]

@@ -58,24 +58,30 @@ fn u32_vec(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<Vec<u32>> {
 
 #[pymethods]
 impl PySurfaceBinding {
-    /// bind(highres, control, eps=1e-9, window=None): map every high-res vertex onto
-    /// the control mesh through the normal volumes (SPEC §2.2), in parallel.
+    /// bind(highres, control, eps=1e-9, window=None, validity=True, seams=True): map
+    /// every high-res vertex onto the control mesh through the normal volumes (SPEC
+    /// §2.2), in parallel; `validity`: reject roots far larger than the distance to
+    /// the control surface; `seams`: keep high-res neighbours on touching triangles.
     #[staticmethod]
-    #[pyo3(signature = (highres, control, eps=1e-9, window=None))]
+    #[pyo3(signature = (highres, control, eps=1e-9, window=None, validity=true, seams=true))]
     fn bind(
         py: Python<'_>,
         highres: &PyTriMesh,
         control: &PyTriMesh,
         eps: f64,
         window: Option<f64>,
+        validity: bool,
+        seams: bool,
     ) -> PyResult<Self> {
         let (h, c) = (highres.inner.clone(), control.inner.clone());
         let opts = MapOptions {
             eps,
             initial_window: window,
+            validity,
+            seams,
         };
         let cc = c.clone();
-        let inner = run(py, move || SurfaceBinding::bind(h.vertices(), &cc, &opts))?;
+        let inner = run(py, move || SurfaceBinding::bind_mesh(&h, &cc, &opts))?;
         Ok(Self::wrap(inner, c))
     }
 
@@ -181,8 +187,11 @@ impl PySurfaceBinding {
     }
 
     /// What the mapping found: vertices, inside (in a normal volume), fallback,
-    /// window_grown, max_abs_d, max_fallback_residual, per_triangle ((F,) uint32),
-    /// control_isolated_vertices, control_boundary_edges, control_non_manifold_edges.
+    /// window_grown, max_abs_d, max_fallback_residual, rule_rejected (smallest root
+    /// broke the validity rule), seam_edges_before / seam_edges_after (high-res edges
+    /// joining control triangles that share no vertex), seam_relabelled, per_triangle
+    /// ((F,) uint32), control_isolated_vertices, control_boundary_edges,
+    /// control_non_manifold_edges. A loaded binding has zeros for the bind-time counts.
     fn report<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let r = self.inner.report();
         let d = PyDict::new(py);
@@ -192,6 +201,10 @@ impl PySurfaceBinding {
         d.set_item("window_grown", r.window_grown)?;
         d.set_item("max_abs_d", r.max_abs_d)?;
         d.set_item("max_fallback_residual", r.max_fallback_residual)?;
+        d.set_item("rule_rejected", r.rule_rejected)?;
+        d.set_item("seam_edges_before", r.seam_edges_before)?;
+        d.set_item("seam_edges_after", r.seam_edges_after)?;
+        d.set_item("seam_relabelled", r.seam_relabelled)?;
         d.set_item("per_triangle", vec_to_py(py, r.per_triangle.clone()))?;
         d.set_item("control_isolated_vertices", r.control_isolated_vertices)?;
         d.set_item("control_boundary_edges", r.control_boundary_edges)?;
