@@ -393,10 +393,11 @@ def seam_edges(surface: SurfaceBinding, highres: TriMesh, control: TriMesh) -> i
 
 
 def clip_rows(
-    model: BenchModel, clip: Path, fps: float = 30.0
+    model: BenchModel, clip: Path, fps: float = 30.0, deformers: tuple[str, ...] | None = None
 ) -> list[tuple[str, int, int, float, float, float, float]]:
-    """Per deformer: (name, frames, NaN frames, control worst stretch, high-res worst
-    stretch (nan without a high-res layer), smallest and largest control volume)."""
+    """Per deformer (all, or those named in ``deformers``): (name, frames, NaN frames,
+    control worst stretch, high-res worst stretch (nan without a high-res layer),
+    smallest and largest control volume)."""
     from layeranim_rs.motion import load_motion
     from layeranim_rs.retarget import retarget
 
@@ -415,6 +416,8 @@ def clip_rows(
         hbuf = np.empty((hi.n_vertices, 3), np.float32)
     rows = []
     for name, d in (("joint-plane", model.binding), ("LBS", model.lbs), ("DQS", model.dqs)):
+        if deformers is not None and name not in deformers:
+            continue
         nan, sc, sh, vols = 0, 1.0, 1.0, []
         for f in frames:
             d.deform_into(motion.pose(f), cbuf)

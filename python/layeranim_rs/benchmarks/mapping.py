@@ -102,9 +102,19 @@ def main(argv: list[str] | None = None) -> None:
     calls it) may hold ``--vertices N``."""
     ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     ap.add_argument("--vertices", type=int, default=1_000_000, help="high-res vertices (≈)")
+    ap.add_argument(
+        "--defective",
+        action="store_true",
+        help="a control with three holes and every 9th face flipped (a decimated scan)",
+    )
     args = ap.parse_args([] if argv is None else argv)
     side = max(round(args.vertices**0.5), 8)
     control = torus(32, 32)
+    if args.defective:
+        f = control.faces.copy()
+        f = f[~np.isin(f, [100, 400, 700]).any(axis=1)]
+        f[::9] = f[::9, ::-1]
+        control = TriMesh(control.vertices, np.ascontiguousarray(f))
     high = torus(side, side, bumps=0.04)
     n = high.n_vertices
     threads = os.cpu_count() or 1
@@ -136,7 +146,9 @@ def main(argv: list[str] | None = None) -> None:
 
     print(
         f"control: {control.n_faces:,} triangles; high-res: {n:,} vertices; "
-        f"{threads} cores; bind report: {r['inside']:,} inside, {r['fallback']:,} fallback\n"
+        f"{threads} cores; bind report: {r['inside']:,} inside, {r['fallback']:,} fallback, "
+        f"{r.get('rule_rejected', 0):,} broke the validity rule, seam edges "
+        f"{r.get('seam_edges_before', 0):,} → {r.get('seam_edges_after', 0):,}\n"
     )
     print("| step | time | throughput | note |")
     print("|---|---:|---:|---|")
