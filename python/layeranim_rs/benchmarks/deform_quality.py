@@ -461,6 +461,12 @@ def any_data(models: list[str], clips: list[Path], data: Path, fps: float) -> No
                 f"worst fallback residual {r['max_fallback_residual']:.3g}, edges spanning "
                 f"non-adjacent control triangles {seam_edges(m.surface, m.highres, m.control):,}"
             )
+            if "seam_edges_before" in r:
+                line += (
+                    f" (before the seam relabelling {r['seam_edges_before']:,}; "
+                    f"{r['seam_relabelled']:,} vertices relabelled; "
+                    f"{r['rule_rejected']:,} roots broke the validity rule)"
+                )
         print(line + f" (built in {time.perf_counter() - t:.1f} s)\n")
         print(
             "| clip | deformer | frames | NaN frames | control worst stretch | "

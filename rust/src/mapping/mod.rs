@@ -10,5 +10,5 @@ pub mod seams;
 
 pub use diagnostic::{face_colours, triangle_colour};
 pub use point_to_line::{BindReport, Constraint, Pair, SkeletonBinding, Term};
-pub use seams::SeamReport;
 pub use point_to_surface::{map_points, ControlSurface, MapOptions, MappingReport, SurfacePoint};
+pub use seams::SeamReport;

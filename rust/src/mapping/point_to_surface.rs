@@ -43,7 +43,7 @@ use rayon::prelude::*;
 use crate::error::{Error, Result};
 use crate::geometry::normal_volume::{NvCoord, NvTriangle};
 use crate::math::{dv, DVec3};
-use crate::mesh::{vertex_normals, Topology, TriMesh};
+use crate::mesh::{vertex_normals, Topology, TriMesh, VertexFaces};
 use crate::spatial::AabbTree;
 
 /// Options of the mapping.
@@ -129,6 +129,10 @@ pub struct ControlSurface {
     tree: AabbTree,
     tris: Vec<NvTriangle>,
     slabs: Vec<Slab>,
+    /// vertex indices of each triangle and the vertex → corner table (the fallback
+    /// looks at the triangles touching the closest one)
+    corners: Vec<[u32; 3]>,
+    vertex_faces: VertexFaces,
     /// longest edge of each triangle: the local feature size of the validity rule
     feature: Vec<f64>,
     max_feature: f64,
@@ -168,11 +172,7 @@ impl ControlSurface {
         let tree = AabbTree::build(v, f)?;
         let feature: Vec<f64> = tris
             .iter()
-            .map(|t: &NvTriangle| {
-                t.e1.length()
-                    .max(t.e2.length())
-                    .max((t.e2 - t.e1).length())
-            })
+            .map(|t: &NvTriangle| t.e1.length().max(t.e2.length()).max((t.e2 - t.e1).length()))
             .collect();
         let max_feature = feature.iter().copied().fold(0.0, f64::max);
         let topo = Topology::new(v.len(), f);
@@ -194,6 +194,8 @@ impl ControlSurface {
             tree,
             tris,
             slabs,
+            corners: f.to_vec(),
+            vertex_faces: VertexFaces::new(v.len(), f),
             feature,
             max_feature,
             normals,
@@ -387,7 +389,13 @@ impl ControlSurface {
 
     /// The root of `p` in triangle `f` that the validity rule accepts (distance `e`
     /// to the surface), with barycentrics `≥ −eps`, giving `p` back; `None` if none.
-    pub(crate) fn valid_root_in(&self, f: u32, p: DVec3, e: f64, eps: f64) -> Option<(f64, f64, f64)> {
+    pub(crate) fn valid_root_in(
+        &self,
+        f: u32,
+        p: DVec3,
+        e: f64,
+        eps: f64,
+    ) -> Option<(f64, f64, f64)> {
         let t = self.tris.get(f as usize)?;
         let w = VALID_FACTOR * e + self.feature[f as usize];
         t.map(p, w, eps)
@@ -412,9 +420,27 @@ impl ControlSurface {
     }
 
     fn fallback_at(&self, p: DVec3, hit: crate::spatial::ClosestHit, e: f64) -> SurfacePoint {
-        if let Some((alpha, beta, d)) = self.valid_root_in(hit.face, p, e, FALLBACK_EXTRAPOLATION) {
+        // the closest triangle and those touching it: the root that extrapolates least
+        // (then smallest |d|, lowest index)
+        let mut best: Option<(f64, f64, u32, (f64, f64, f64))> = None;
+        let corners = self.corners[hit.face as usize];
+        let near = std::iter::once(hit.face).chain(
+            corners
+                .iter()
+                .flat_map(|&v| self.vertex_faces.corners(v as usize).iter().map(|c| c / 3)),
+        );
+        for f in near {
+            if let Some(r) = self.valid_root_in(f, p, e, FALLBACK_EXTRAPOLATION) {
+                let out = -(r.0.min(r.1).min(1.0 - r.0 - r.1)).min(0.0);
+                let key = (out, r.2.abs(), f);
+                if best.is_none_or(|b| key < (b.0, b.1, b.2)) {
+                    best = Some((key.0, key.1, f, r));
+                }
+            }
+        }
+        if let Some((_, _, face, (alpha, beta, d))) = best {
             return SurfacePoint {
-                face: hit.face,
+                face,
                 alpha,
                 beta,
                 d,
@@ -537,8 +563,9 @@ const GRAIN: usize = 1024;
 /// longest edge). 2 leaves room for `|N|` down to 1/2 at the full distance.
 pub const VALID_FACTOR: f64 = 2.0;
 
-/// How far the barycentrics of an exact fallback may extrapolate (`≥ −0.5`).
-pub const FALLBACK_EXTRAPOLATION: f64 = 0.5;
+/// How far the barycentrics of an exact fallback may extrapolate (`≥ −1`): a point
+/// beside a hole's edge follows the nearest triangles, continuously.
+pub const FALLBACK_EXTRAPOLATION: f64 = 1.0;
 
 /// Map every point of `points` (`#P × 3`) onto `control` (SPEC §2.2), in parallel;
 /// the result does not depend on the thread count. Errors on an empty point set or
@@ -920,8 +947,8 @@ pub(crate) mod tests {
         let mut r = rng(3);
         let pts: Vec<[f32; 3]> = (0..4000)
             .map(|_| {
-                let q = DVec3::new(r() - 0.5, r() - 0.5, r() - 0.5).normalize()
-                    * (0.85 + 0.3 * r());
+                let q =
+                    DVec3::new(r() - 0.5, r() - 0.5, r() - 0.5).normalize() * (0.85 + 0.3 * r());
                 q.as_vec3().to_array()
             })
             .collect();
@@ -935,7 +962,8 @@ pub(crate) mod tests {
         for ((a, b), p) in off.iter().zip(&on).zip(&pts) {
             let p = dv(*p);
             let e = c.distance(p);
-            let rule = |s: &SurfacePoint| s.d.abs() <= VALID_FACTOR * e + c.feature[s.face as usize];
+            let rule =
+                |s: &SurfacePoint| s.d.abs() <= VALID_FACTOR * e + c.feature[s.face as usize];
             broke += (!a.fallback && !rule(a)) as usize;
             // every root kept passes the rule; the rest are counted fallbacks
             assert!(b.fallback || rule(b), "{b:?} e {e}");
@@ -946,7 +974,10 @@ pub(crate) mod tests {
                 assert!(res < 1e-9);
             }
         }
-        assert!(broke > 0, "the plain rule found no far root: the test control is too clean");
+        assert!(
+            broke > 0,
+            "the plain rule found no far root: the test control is too clean"
+        );
         assert!(rep.rule_rejected >= broke.min(1) && rep.fallback > 0);
         assert_eq!(rep.fallback + rep.inside, pts.len());
     }
