@@ -17,10 +17,10 @@ def demo() -> dq.BenchModel:
     return dq.load_bench_model("demo", Path("."))
 
 
-def test_demo_binding_is_exact_at_rest_and_has_fewer_seams(demo: dq.BenchModel) -> None:
+def test_demo_binding_is_exact_at_rest(demo: dq.BenchModel) -> None:
     assert demo.surface is not None and demo.highres is not None
     r = demo.surface.report()
-    assert r["seam_edges_after"] < r["seam_edges_before"]
+    assert r["fallback"] == 0
     assert dq.seam_edges(demo.surface, demo.highres, demo.control) == r["seam_edges_after"]
     out = demo.surface.deform(demo.control.vertices)
     err = np.linalg.norm(out.astype(np.float64) - demo.highres.vertices, axis=1).max()
@@ -29,8 +29,9 @@ def test_demo_binding_is_exact_at_rest_and_has_fewer_seams(demo: dq.BenchModel) 
 
 @pytest.mark.xfail(
     strict=True,
-    reason="issue 18 target not reached yet: the seam relabelling removes only part of the "
-    "tears (1,196 -> 1,027 seam edges on the demo); the rest need a two-candidate blend",
+    reason="issue 18 target not reached: 1,196 high-res edges of the demo join control "
+    "triangles that share no vertex; the relabelling (seams=True) removes only 14% of them "
+    "and made the stretch worse; a two-candidate blend is still to do",
 )
 def test_demo_high_res_stretch_follows_the_control_on_every_clip(
     demo: dq.BenchModel, shared_data: Path

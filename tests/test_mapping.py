@@ -469,13 +469,13 @@ def test_seam_relabelling_is_exact_at_rest_deterministic_and_removes_seams(
     bunny = la.load_mesh(need(shared_data / "bunny_reference" / "bun_zipper_res2.ply"))
     control = defective(bunny, 300, holes=0, flip_every=10**9)
     off = SurfaceBinding.bind(bunny, control, seams=False)
-    on = SurfaceBinding.bind(bunny, control)
+    on = SurfaceBinding.bind(bunny, control, seams=True)
     r = on.report()
     assert r["seam_edges_before"] == off.report()["seam_edges_after"]
     assert r["seam_edges_after"] <= r["seam_edges_before"]
     if r["seam_edges_before"]:
         assert r["seam_relabelled"] > 0 and r["seam_edges_after"] < r["seam_edges_before"]
     assert max_err(on.deform(control.vertices), bunny.vertices) <= 1e-5 * bunny.diagonal()
-    again = SurfaceBinding.bind(bunny, control)
+    again = SurfaceBinding.bind(bunny, control, seams=True)
     np.testing.assert_array_equal(again.faces, on.faces)
     np.testing.assert_array_equal(again.offsets, on.offsets)

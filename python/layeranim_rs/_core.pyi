@@ -139,7 +139,7 @@ class SurfaceBinding:
         eps: float = 1e-9,
         window: float | None = None,
         validity: bool = True,
-        seams: bool = True,
+        seams: bool = False,
     ) -> SurfaceBinding: ...
     @staticmethod
     def from_arrays(

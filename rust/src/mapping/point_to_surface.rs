@@ -56,8 +56,9 @@ pub struct MapOptions {
     /// apply the validity rule (module docs; default true). Off: the paper's plain
     /// smallest-`|d|` rule, for comparison
     pub validity: bool,
-    /// relabel vertices on seam edges ([`crate::mapping::seams`]; default true;
-    /// needs the high-res faces: `SurfaceBinding::bind_mesh`)
+    /// relabel vertices on seam edges ([`crate::mapping::seams`]; default false:
+    /// experimental, measured harmful on the demo, see docs/mapping.md; needs the
+    /// high-res faces: `SurfaceBinding::bind_mesh`)
     pub seams: bool,
 }
 
@@ -67,7 +68,7 @@ impl Default for MapOptions {
             eps: 1e-9,
             initial_window: None,
             validity: true,
-            seams: true,
+            seams: false,
         }
     }
 }

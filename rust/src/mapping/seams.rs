@@ -20,6 +20,10 @@
 //! neighbours moved are queued again), serially, so the result does not depend on the
 //! thread count. Vertices that are on no seam edge are never touched: a clean control
 //! costs one parallel scan of the high-res faces.
+//!
+//! Experimental and off by default (`MapOptions::seams`): a vertex moved onto a root
+//! that extrapolates past its new triangle is exact at rest but not stable under
+//! motion (measurements in docs/deform.md); continuity needs a two-candidate blend.
 
 use rayon::prelude::*;
 use std::collections::VecDeque;

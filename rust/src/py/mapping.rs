@@ -58,12 +58,13 @@ fn u32_vec(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<Vec<u32>> {
 
 #[pymethods]
 impl PySurfaceBinding {
-    /// bind(highres, control, eps=1e-9, window=None, validity=True, seams=True): map
+    /// bind(highres, control, eps=1e-9, window=None, validity=True, seams=False): map
     /// every high-res vertex onto the control mesh through the normal volumes (SPEC
     /// §2.2), in parallel; `validity`: reject roots far larger than the distance to
-    /// the control surface; `seams`: keep high-res neighbours on touching triangles.
+    /// the control surface; `seams` (experimental): move high-res neighbours onto
+    /// touching triangles.
     #[staticmethod]
-    #[pyo3(signature = (highres, control, eps=1e-9, window=None, validity=true, seams=true))]
+    #[pyo3(signature = (highres, control, eps=1e-9, window=None, validity=true, seams=false))]
     fn bind(
         py: Python<'_>,
         highres: &PyTriMesh,
