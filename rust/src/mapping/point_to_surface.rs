@@ -423,7 +423,9 @@ impl ControlSurface {
     fn fallback_at(&self, p: DVec3, hit: crate::spatial::ClosestHit, e: f64) -> SurfacePoint {
         // the closest triangle and those touching it: the root that extrapolates least
         // (then smallest |d|, lowest index)
-        let mut best: Option<(f64, f64, u32, (f64, f64, f64))> = None;
+        // (extrapolation, |d|, triangle, (α, β, d))
+        type Candidate = (f64, f64, u32, (f64, f64, f64));
+        let mut best: Option<Candidate> = None;
         let corners = self.corners[hit.face as usize];
         let near = std::iter::once(hit.face).chain(
             corners

@@ -147,7 +147,9 @@ pub fn relabel(
         cand.dedup();
         let p = dv(vertices[u]);
         let e = surface.distance(p);
-        let mut best: Option<(usize, f64, u32, (f64, f64, f64))> = None;
+        // (score, |d|, triangle, (α, β, d))
+        type Candidate = (usize, f64, u32, (f64, f64, f64));
+        let mut best: Option<Candidate> = None;
         for &t in &cand {
             if t == own {
                 continue;
