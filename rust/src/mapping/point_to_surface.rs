@@ -747,8 +747,18 @@ pub(crate) mod tests {
             assert!((s.d - d).abs() < 1e-12, "{s:?}");
             assert!((c.point(&s) - DVec3::from(p)).length() < 1e-12);
         }
-        // outside the prism: counted fallback, the closest point and its distance
-        let (s, _) = c.map(DVec3::new(2.0, 0.0, 0.5), &MapOptions::default());
+        // outside the prism: a counted fallback, exact at rest by the extrapolated root
+        // (barycentrics (−1, 2, 0), at the limit of FALLBACK_EXTRAPOLATION)
+        let p = DVec3::new(2.0, 0.0, 0.5);
+        let (s, _) = c.map(p, &MapOptions::default());
+        assert!(s.fallback);
+        assert!(
+            (s.d - 0.5).abs() < 1e-12 && (s.alpha + 1.0).abs() < 1e-12,
+            "{s:?}"
+        );
+        assert!((c.point(&s) - p).length() < 1e-12);
+        // farther out no root extrapolates that little: the closest point, d by least squares
+        let (s, _) = c.map(DVec3::new(3.0, 0.0, 0.5), &MapOptions::default());
         assert!(s.fallback);
         assert!((s.d - 0.5).abs() < 1e-12 && s.alpha.abs() < 1e-12 && (s.beta - 1.0).abs() < 1e-12);
     }
