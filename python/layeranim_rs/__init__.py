@@ -21,6 +21,7 @@ from layeranim_rs._core import (
     TriMesh,
     __version__,
     euler_to_quat,
+    fill_holes,
     quat_to_euler,
     two_bone_ik,
 )
@@ -48,6 +49,7 @@ __all__ = [
     "__version__",
     "decimate",
     "euler_to_quat",
+    "fill_holes",
     "fuse",
     "load_binding",
     "load_mesh",

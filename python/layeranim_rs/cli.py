@@ -30,6 +30,7 @@ _COMMANDS = [
     "convert",
     "fuse",
     "decimate",
+    "fill-holes",
     "map",
 ]
 
@@ -45,7 +46,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"layeranim {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in _COMMANDS:
-        importlib.import_module(f"layeranim_rs.commands.{name}").register(sub)
+        importlib.import_module(f"layeranim_rs.commands.{name.replace('-', '_')}").register(sub)
     return parser
 
 

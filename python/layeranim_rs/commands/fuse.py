@@ -10,7 +10,8 @@ from typing import Any
 
 from tqdm import tqdm
 
-from layeranim_rs._core import Fusion
+from layeranim_rs._core import Fusion, fill_holes
+from layeranim_rs.commands.fill_holes import summary
 from layeranim_rs.fusion import count_patches, integrate_patches, iter_patches
 from layeranim_rs.io import save_mesh
 
@@ -88,6 +89,16 @@ def register(sub: Any) -> None:
         "check). Default: the memory the system has available, checked before each "
         "patch (Linux). The message says which voxel size would fit",
     )
+    p.add_argument(
+        "--fill-holes",
+        type=float,
+        default=None,
+        metavar="D",
+        help="close the fused mesh's holes at most D across (the scans' blind spots, e.g. "
+        "a turntable's underside), as 'layeranim fill-holes --max-diameter D' does: "
+        "constrained Delaunay, refined, faired; loops that cannot be closed without "
+        "folds are left open and counted (default: every hole stays open)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(run=run)
 
@@ -115,6 +126,12 @@ def memory_size(text: str) -> float:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.fill_holes is not None and not args.fill_holes > 0:
+        print(
+            f"layeranim fuse: --fill-holes must be a positive length, got {args.fill_holes}",
+            file=sys.stderr,
+        )
+        return 2
     if args.min_piece_faces < 0:
         print(
             f"layeranim fuse: --min-piece-faces must be ≥ 0, got {args.min_piece_faces}",
@@ -147,6 +164,10 @@ def run(args: argparse.Namespace) -> int:
         fill_pinholes=args.fill_pinholes,
     )
     t2 = time.perf_counter()
+    filled = None
+    if args.fill_holes is not None:
+        out, rep = fill_holes(out, max_diameter=args.fill_holes)
+        filled = f"{summary(rep)} in {time.perf_counter() - t2:.2f} s"
     save_mesh(out, args.output)
     s = vol.stats()
     topo = out.topology()
@@ -160,6 +181,8 @@ def run(args: argparse.Namespace) -> int:
         f"integrated {s['patches']} patches, {tris:,} triangles in {t1 - t0:.2f} s; "
         f"extracted {out.n_faces:,} faces in {t2 - t1:.2f} s"
     )
+    if filled is not None:
+        print(filled)
     print(
         f"{args.output}: {out.n_vertices:,} vertices, {out.n_faces:,} faces, "
         f"{topo['components']} components, {len(topo['boundary_loops'])} boundary loops, "

@@ -6,3 +6,4 @@ pub mod normal_volume;
 pub mod range_grid;
 pub mod ray_triangle;
 pub mod sphere_fit;
+pub mod triangulate;

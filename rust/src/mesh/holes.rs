@@ -1,4 +1,4 @@
-//! Small holes of a mesh: boundary loops short enough to close with a fan.
+//! Small holes of a mesh: boundary loops short enough to close over their own vertices.
 //!
 //! Based on: beyond the paper. A range scan or a sensor patch has dropouts (missing
 //! samples, triangles dropped for a stretched edge) that leave holes a few samples
@@ -10,20 +10,26 @@
 
 use rayon::prelude::*;
 
+use super::fill_holes::close_loop_without_new_vertices;
 use super::topology::boundary_walks;
 use super::{face_components, VertexFaces};
 use crate::math::dv;
 
-/// Loops of more boundary edges than this are never closed (a fan over a long loop
-/// would be a poor surface).
+/// Loops of more boundary edges than this are never closed (without new vertices a
+/// long loop's triangulation would be a poor surface).
 pub const MAX_HOLE_EDGES: usize = 16;
 
 /// The triangles that close the holes of `faces` (over `vertices`) whose boundary
 /// loop has 3 to [`MAX_HOLE_EDGES`] distinct vertices and a perimeter of at most
 /// `max_perimeter`, shorter than the longest loop of its piece (that one is the
-/// piece's rim): each loop fanned from its first vertex, wound against the loop (so
-/// like the faces around it), loops in the order of their least boundary edge
-/// (deterministic). `vf` is the vertex→corner table of `faces`.
+/// piece's rim): each loop triangulated over its own vertices by the constrained
+/// Delaunay triangulation of its projection (see [`super::fill_holes`]: the plane of
+/// its vector area, else the circle by arc length), wound against the loop (so like
+/// the faces around it), loops in the order of their least boundary edge
+/// (deterministic). A loop whose triangulation would fold (two adjacent triangles
+/// facing more than 90° apart, in the fill or across the loop) is left open, where a
+/// fan from its first vertex folded over any non-convex or non-planar loop.
+/// `vf` is the vertex→corner table of `faces`.
 ///
 /// A boundary edge is a directed face edge `a → b` with no face edge `b → a`; an
 /// edge used by several faces in one direction, or by more than two faces, is not
@@ -38,45 +44,7 @@ pub fn small_hole_fills(
         return Vec::new();
     }
     let next = |c: u32| faces[c as usize / 3][(c as usize % 3 + 1) % 3];
-    let prev = |c: u32| faces[c as usize / 3][(c as usize % 3 + 2) % 3];
-    // directed boundary edges (a, b), ascending: per vertex a, the next vertices b of
-    // its corners that follow a in exactly one face and precede it in none (a face
-    // with the edge b → a has a corner at a whose previous vertex is b)
-    let edges: Vec<(u32, u32)> = (0..vf.n_vertices())
-        .into_par_iter()
-        .with_min_len(4096)
-        .flat_map_iter(|a| {
-            let cs = vf.corners(a);
-            // the corners' next and previous vertices, once (on the stack: a vertex
-            // has few corners)
-            let k = cs.len();
-            let (mut small, mut big) = ([0u32; 32], Vec::new());
-            let buf: &mut [u32] = if k <= 16 {
-                &mut small[..2 * k]
-            } else {
-                big.resize(2 * k, 0);
-                &mut big
-            };
-            let (nexts, prevs) = buf.split_at_mut(k);
-            for (i, &c) in cs.iter().enumerate() {
-                nexts[i] = next(c);
-                prevs[i] = prev(c);
-            }
-            let (nexts, prevs) = (&*nexts, &*prevs);
-            let mut e: Vec<(u32, u32)> = nexts
-                .iter()
-                .copied()
-                .filter(|&b| {
-                    b as usize != a
-                        && nexts.iter().filter(|&&o| o == b).count() == 1
-                        && !prevs.contains(&b)
-                })
-                .map(|b| (a as u32, b))
-                .collect();
-            e.sort_unstable();
-            e
-        })
-        .collect();
+    let edges = boundary_edges(faces, vf);
     // every closed boundary walk is a loop, kept (its vertices only when it could be
     // closed) with its perimeter and the face along its first edge
     let mut loops: Vec<(u32, f64, Option<Vec<u32>>)> = Vec::new();
@@ -123,9 +91,58 @@ pub fn small_hole_fills(
         if per > max_perimeter || per >= rim[&p] {
             continue;
         }
-        fills.extend((1..chain.len() - 1).map(|i| [chain[0], chain[i + 1], chain[i]]));
+        if let Some(t) = close_loop_without_new_vertices(vertices, faces, vf, &chain) {
+            fills.extend(t);
+        }
     }
     fills
+}
+
+/// The directed boundary edges `(a, b)` of `faces`, ascending: face edges `a → b`
+/// with no face edge `b → a`, used by exactly one face in that direction (an edge of
+/// several faces in one direction is not a boundary edge, so walks through
+/// non-manifold places stop). `vf`: the vertex→corner table of `faces`.
+pub(crate) fn boundary_edges(faces: &[[u32; 3]], vf: &VertexFaces) -> Vec<(u32, u32)> {
+    let next = |c: u32| faces[c as usize / 3][(c as usize % 3 + 1) % 3];
+    let prev = |c: u32| faces[c as usize / 3][(c as usize % 3 + 2) % 3];
+    // directed boundary edges (a, b), ascending: per vertex a, the next vertices b of
+    // its corners that follow a in exactly one face and precede it in none (a face
+    // with the edge b → a has a corner at a whose previous vertex is b)
+    (0..vf.n_vertices())
+        .into_par_iter()
+        .with_min_len(4096)
+        .flat_map_iter(|a| {
+            let cs = vf.corners(a);
+            // the corners' next and previous vertices, once (on the stack: a vertex
+            // has few corners)
+            let k = cs.len();
+            let (mut small, mut big) = ([0u32; 32], Vec::new());
+            let buf: &mut [u32] = if k <= 16 {
+                &mut small[..2 * k]
+            } else {
+                big.resize(2 * k, 0);
+                &mut big
+            };
+            let (nexts, prevs) = buf.split_at_mut(k);
+            for (i, &c) in cs.iter().enumerate() {
+                nexts[i] = next(c);
+                prevs[i] = prev(c);
+            }
+            let (nexts, prevs) = (&*nexts, &*prevs);
+            let mut e: Vec<(u32, u32)> = nexts
+                .iter()
+                .copied()
+                .filter(|&b| {
+                    b as usize != a
+                        && nexts.iter().filter(|&&o| o == b).count() == 1
+                        && !prevs.contains(&b)
+                })
+                .map(|b| (a as u32, b))
+                .collect();
+            e.sort_unstable();
+            e
+        })
+        .collect()
 }
 
 #[cfg(test)]

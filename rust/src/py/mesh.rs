@@ -336,3 +336,75 @@ pub fn triangulate_range_grid<'py>(
     })?;
     Ok((rows_to_py(py, t.faces), t.resolution, t.max_edge))
 }
+
+/// fill_holes(mesh, max_edges=None, max_diameter=None, fair=True) -> (TriMesh, dict)
+///
+/// Close the boundary loops of at most max_edges edges and at most max_diameter
+/// across (None: any) by a constrained Delaunay triangulation of the loop's
+/// projection, refined to the density of the mesh around it and faired
+/// (bi-Laplacian, the loop's ring fixed) unless fair=False. The dict has `loops`,
+/// `filled`, `too_large`, `non_manifold`, `cannot_parameterise` (counts) and `holes`:
+/// one dict per loop (edges, first_vertex, perimeter, diameter, status, projection,
+/// new_vertices, triangles, area, residual). The output has vertices and faces only.
+#[pyfunction]
+#[pyo3(signature = (mesh, max_edges=None, max_diameter=None, fair=true))]
+pub fn fill_holes<'py>(
+    py: Python<'py>,
+    mesh: &PyTriMesh,
+    max_edges: Option<i64>,
+    max_diameter: Option<f64>,
+    fair: bool,
+) -> PyResult<(PyTriMesh, Bound<'py, PyDict>)> {
+    use crate::mesh::{FillOptions, HoleStatus, Projection};
+    let max_edges = match max_edges {
+        Some(k) if k < 0 => {
+            return Err(super::errors::to_py(crate::Error::invalid(format!(
+                "max_edges must be ≥ 0 (or None for any), got {k}"
+            ))))
+        }
+        k => k.map(|k| k as usize),
+    };
+    let opts = FillOptions {
+        max_edges,
+        max_diameter,
+        fair,
+    };
+    let m = mesh.inner.clone();
+    let (out, holes) = run(py, move || crate::mesh::fill_holes(&m, &opts))?;
+    let status = |s: HoleStatus| match s {
+        HoleStatus::Filled => "filled",
+        HoleStatus::TooLarge => "too_large",
+        HoleStatus::NonManifold => "non_manifold",
+        HoleStatus::CannotParameterise => "cannot_parameterise",
+    };
+    let list = PyList::empty(py);
+    let mut counts = BTreeMap::<&str, usize>::new();
+    for h in &holes {
+        *counts.entry(status(h.status)).or_default() += 1;
+        let d = PyDict::new(py);
+        d.set_item("edges", h.edges)?;
+        d.set_item("first_vertex", h.first_vertex)?;
+        d.set_item("perimeter", h.perimeter)?;
+        d.set_item("diameter", h.diameter)?;
+        d.set_item("status", status(h.status))?;
+        d.set_item(
+            "projection",
+            h.projection.map(|p| match p {
+                Projection::Plane => "plane",
+                Projection::Circle => "circle",
+            }),
+        )?;
+        d.set_item("new_vertices", h.new_vertices)?;
+        d.set_item("triangles", h.triangles)?;
+        d.set_item("area", h.area)?;
+        d.set_item("residual", h.residual)?;
+        list.append(d)?;
+    }
+    let d = PyDict::new(py);
+    d.set_item("loops", holes.len())?;
+    for k in ["filled", "too_large", "non_manifold", "cannot_parameterise"] {
+        d.set_item(k, counts.get(k).copied().unwrap_or(0))?;
+    }
+    d.set_item("holes", list)?;
+    Ok((PyTriMesh::wrap(out), d))
+}

@@ -42,6 +42,7 @@ mod _core {
     fn init(m: &Bound<'_, PyModule>) -> PyResult<()> {
         m.add("__version__", env!("CARGO_PKG_VERSION"))?;
         m.add_function(wrap_pyfunction!(super::mesh::triangulate_range_grid, m)?)?;
+        m.add_function(wrap_pyfunction!(super::mesh::fill_holes, m)?)?;
         m.add_function(wrap_pyfunction!(super::fusion::decimate_mesh, m)?)?;
         m.add_function(wrap_pyfunction!(super::render::render, m)?)?;
         m.add_function(wrap_pyfunction!(super::render::fit_camera, m)?)?;
