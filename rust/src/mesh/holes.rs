@@ -228,4 +228,31 @@ mod tests {
             "an 8-edge rim"
         );
     }
+
+    #[test]
+    fn non_convex_and_non_planar_dropouts_close_without_folding() {
+        // U- and L-shaped dropouts (reflex corners: a fan from most of their vertices
+        // folds over the notch), on a flat and on a curved patch
+        let missing = [(2, 2), (3, 2), (4, 2), (2, 3), (4, 3), (8, 7), (9, 7), (8, 8)];
+        for bend in [0.0f32, 0.15] {
+            let (mut v, f) = grid(13, &missing);
+            for p in &mut v {
+                p[2] = bend * ((p[0] - 6.0).powi(2) - (p[1] - 6.0).powi(2)) / 6.0;
+            }
+            let vf = VertexFaces::new(v.len(), &f);
+            let fills = small_hole_fills(&v, &f, &vf, 1e9);
+            assert_eq!(fills.len(), (12 - 2) + (8 - 2), "bend {bend}");
+            let mut all = f.clone();
+            all.extend(&fills);
+            let t = Topology::new(v.len(), &all);
+            assert_eq!(t.boundary_loops.len(), 1, "only the rim is left");
+            assert_eq!(t.inconsistent_edges, 0);
+            assert!(t.non_manifold_edges.is_empty());
+            for tri in &fills {
+                let p = tri.map(|i| dv(v[i as usize]));
+                let n = (p[1] - p[0]).cross(p[2] - p[0]);
+                assert!(n.z > 0.1 * n.length(), "bend {bend}: {tri:?} folds");
+            }
+        }
+    }
 }
