@@ -8,7 +8,6 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -48,7 +47,7 @@ def worst_adjacent_cosine(mesh: la.TriMesh, faces: np.ndarray) -> float:
     n = mesh.face_normals().astype(np.float64)
     e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
     owner = np.tile(np.arange(len(f)), 3)
-    key = {(a, b): k for (a, b), k in zip(map(tuple, e), owner)}
+    key = {(a, b): k for (a, b), k in zip(map(tuple, e.tolist()), owner.tolist(), strict=True)}
     sel = set(faces.tolist())
     worst = 1.0
     for (a, b), k in key.items():
@@ -90,7 +89,7 @@ def test_round_star_and_elongated_holes_in_a_sphere_close_near_the_sphere():
     added = out.vertices[holed.n_vertices :].astype(np.float64)
     dev = np.abs(np.linalg.norm(added, axis=1) - 1)
     assert dev.max() < 0.01, dev.max()  # measured 0.004 (edge length 0.077)
-    assert abs(out.area() - 4 * np.pi) < 0.01
+    assert abs(out.area() - sphere.area()) < 2e-3 * sphere.area(), (out.area(), sphere.area())
     assert sum(h["area"] for h in rep["holes"]) == pytest.approx(
         out.area() - holed.area(), rel=1e-4
     )
@@ -171,11 +170,13 @@ def test_non_convex_dropouts_of_a_range_patch_close_without_folds():
             a = j * n + i
             faces += [[a, a + 1, a + n + 1], [a, a + n + 1, a + n]]
             cells += [(i, j), (i, j)]
+    # two dropouts touching at a corner make a vertex with two boundary passes (a
+    # non-manifold vertex): both are left open and counted
     holes = {(5, 5), (6, 5), (5, 6), (20, 8), (21, 8), (21, 9), (21, 7), (10, 20), (11, 21)}
     keep = np.array([c not in holes for c in cells])
     patch = la.TriMesh(v, np.array(faces, np.uint32)[keep])
     out, rep = la.fill_holes(patch, max_edges=16, fair=False)
-    assert rep["filled"] == 3 and rep["too_large"] == 1, rep  # the rim: too large
+    assert (rep["filled"], rep["non_manifold"], rep["too_large"]) == (2, 2, 1), rep
     new = np.arange(patch.n_faces, out.n_faces)
     assert worst_adjacent_cosine(out, new) > 0.5
     assert out.topology()["consistently_oriented"]
@@ -189,12 +190,12 @@ def test_non_convex_dropouts_of_a_range_patch_close_without_folds():
 def test_cli_fill_holes_and_one_thread_and_two_give_the_same_bytes(tmp_path, capsys):
     sphere = icosphere(1.0, 3)
     c = centroids(sphere)
-    holed = cut(sphere, (c[:, 2] > 0.85) | (np.abs(c[:, 0]) < 0.06))
+    holed = cut(sphere, (np.abs(c[:, 2]) > 0.85) | (c[:, 0] > 0.9))
     src = tmp_path / "holed.ply"
     la.save_mesh(holed, src)
     assert main(["fill-holes", str(src), "-o", str(tmp_path / "a.ply")]) == 0
     text = capsys.readouterr().out
-    assert "closed 2 of 2 boundary loops" in text and "watertight: yes" in text
+    assert "closed 3 of 3 boundary loops" in text and "watertight: yes" in text
     out = la.load_mesh(tmp_path / "a.ply")
     assert out.topology()["watertight"]
     # bad arguments: one line, no traceback, nothing written

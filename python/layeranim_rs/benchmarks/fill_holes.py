@@ -44,7 +44,7 @@ for _ in range(2):
     best = t if best is None else min(best, t)
 m = ms.current_mesh()
 np.save(dst + ".v.npy", m.vertex_matrix()); np.save(dst + ".f.npy", m.face_matrix())
-print(json.dumps({"time": best, "version": pymeshlab.__version__ if hasattr(pymeshlab, "__version__") else "?"}))
+print(json.dumps({"time": best}))
 """
 
 
@@ -120,7 +120,9 @@ def torus_case() -> tuple[str, la.TriMesh, Callable[[np.ndarray], np.ndarray]]:
     i, j = np.meshgrid(np.arange(nu), np.arange(nv), indexing="ij")
     a, b = i * nv + j, ((i + 1) % nu) * nv + j
     c, d = ((i + 1) % nu) * nv + (j + 1) % nv, i * nv + (j + 1) % nv
-    f = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3), np.stack([a, c, d], -1).reshape(-1, 3)])
+    f = np.concatenate(
+        [np.stack([a, b, c], -1).reshape(-1, 3), np.stack([a, c, d], -1).reshape(-1, 3)]
+    )
     m = la.TriMesh(v.astype(np.float32), f.astype(np.uint32))
     cc = m.vertices[m.faces].astype(np.float64).mean(1)
     ang = np.arctan2(cc[:, 1], cc[:, 0])
@@ -134,7 +136,11 @@ def torus_case() -> tuple[str, la.TriMesh, Callable[[np.ndarray], np.ndarray]]:
 
 
 def bunny_case() -> tuple[str, la.TriMesh, Callable[[np.ndarray], np.ndarray]] | None:
-    data = Path(os.environ.get("LAYERANIM_SHARED_DATA", Path(__file__).parents[3].parent / "shared" / "data"))
+    data = Path(
+        os.environ.get(
+            "LAYERANIM_SHARED_DATA", Path(__file__).parents[3].parent / "shared" / "data"
+        )
+    )
     conf, ref = data / "bunny_scans" / "bun.conf", data / "bunny_reference" / "bun_zipper.ply"
     if not (conf.exists() and ref.exists()):
         return None
@@ -168,7 +174,9 @@ def _measure(
             folded.update(x for x in (k, o) if x in sel)
     if len(new):
         p = v[ff[new]].astype(np.float64)
-        samples = np.concatenate([p.reshape(-1, 3), p.mean(1), (p + np.roll(p, 1, 1)).reshape(-1, 3) / 2])
+        samples = np.concatenate(
+            [p.reshape(-1, 3), p.mean(1), (p + np.roll(p, 1, 1)).reshape(-1, 3) / 2]
+        )
         d = truth(samples)
         mean, worst = float(d.mean()), float(d.max())
     else:
@@ -197,12 +205,17 @@ def main() -> None:
                 best = min(best, time.perf_counter() - t)
             r = _measure(mesh, out.vertices, out.faces, truth)
             tool = "layeranim fill_holes" + ("" if fair else " (no fairing)")
-            print(f"| {name} | {tool} | {loops} | {r['closed']} | {best:.3f} | {r['faces']:,} | "
-                  f"{r['folded']} | {r['mean']:.2e} | {r['max']:.2e} |")
+            print(
+                f"| {name} | {tool} | {loops} | {r['closed']} | {best:.3f} | {r['faces']:,} | "
+                f"{r['folded']} | {r['mean']:.2e} | {r['max']:.2e} |"
+            )
         for refine in (False, True):
             tool = "pymeshlab close_holes" + (" (refined)" if refine else "")
             if peer is None:
-                print(f"| {name} | {tool} | {loops} | – | – | – | – | – | not installed: set PYMESHLAB_PYTHON |")
+                print(
+                    f"| {name} | {tool} | {loops} | – | – | – | – | – "
+                    "| not installed: set PYMESHLAB_PYTHON |"
+                )
                 continue
             with tempfile.TemporaryDirectory() as tmp:
                 src, dst = os.path.join(tmp, "in"), os.path.join(tmp, "out")
@@ -210,7 +223,8 @@ def main() -> None:
                 np.save(src + ".f.npy", mesh.faces)
                 run = subprocess.run(
                     [peer, "-c", _PEER, src, dst, str(max_edges), "1" if refine else "0"],
-                    capture_output=True, text=True,
+                    capture_output=True,
+                    text=True,
                 )
                 if run.returncode != 0:
                     msg = run.stderr.strip().splitlines()[-1:] or ["failed"]
@@ -219,8 +233,10 @@ def main() -> None:
                 info = json.loads(run.stdout.strip().splitlines()[-1])
                 v, f = np.load(dst + ".v.npy"), np.load(dst + ".f.npy")
             r = _measure(mesh, v, f, truth)
-            print(f"| {name} | {tool} | {loops} | {r['closed']} | {info['time']:.3f} | {r['faces']:,} | "
-                  f"{r['folded']} | {r['mean']:.2e} | {r['max']:.2e} |")
+            print(
+                f"| {name} | {tool} | {loops} | {r['closed']} | {info['time']:.3f} "
+                f"| {r['faces']:,} | {r['folded']} | {r['mean']:.2e} | {r['max']:.2e} |"
+            )
 
 
 if __name__ == "__main__":

@@ -297,12 +297,10 @@ fn fill_one(
         area: 0.0,
         residual: f64::NAN,
     };
-    if opts.max_edges.is_some_and(|m| n > m) {
-        rep.status = HoleStatus::TooLarge;
-        return (rep, None);
-    }
     rep.diameter = diameter(&p);
-    if opts.max_diameter.is_some_and(|d| !(rep.diameter <= d)) {
+    if opts.max_edges.is_some_and(|m| n > m)
+        || opts.max_diameter.is_some_and(|d| !(rep.diameter <= d))
+    {
         rep.status = HoleStatus::TooLarge;
         return (rep, None);
     }

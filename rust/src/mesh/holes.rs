@@ -233,7 +233,16 @@ mod tests {
     fn non_convex_and_non_planar_dropouts_close_without_folding() {
         // U- and L-shaped dropouts (reflex corners: a fan from most of their vertices
         // folds over the notch), on a flat and on a curved patch
-        let missing = [(2, 2), (3, 2), (4, 2), (2, 3), (4, 3), (8, 7), (9, 7), (8, 8)];
+        let missing = [
+            (2, 2),
+            (3, 2),
+            (4, 2),
+            (2, 3),
+            (4, 3),
+            (8, 7),
+            (9, 7),
+            (8, 8),
+        ];
         for bend in [0.0f32, 0.15] {
             let (mut v, f) = grid(13, &missing);
             for p in &mut v {
