@@ -47,7 +47,8 @@ def register(sub: Any) -> None:
         "--no-fair",
         dest="fair",
         action="store_false",
-        help="leave each fill on its projection plane instead of fairing it into the surface",
+        help="span each fill as a membrane (harmonic map) instead of fairing it into the "
+        "surface (no bulge, but a crease where it meets the mesh)",
     )
     p.add_argument("--quiet", action="store_true", help="no per-hole table")
     p.set_defaults(run=run)

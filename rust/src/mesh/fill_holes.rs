@@ -50,8 +50,9 @@ pub struct FillOptions {
     /// fill loops whose diameter (largest distance between two of their vertices) is
     /// at most this (`None`: any)
     pub max_diameter: Option<f64>,
-    /// fair the fill (bi-Laplacian); without it the interior vertices stay on the
-    /// projection plane (or, for a loop mapped to a circle, on the harmonic surface)
+    /// fair the fill (bi-Laplacian, meeting the surface with a continuous tangent
+    /// plane); without it the interior is the harmonic (membrane) surface spanning
+    /// the loop, which meets the surface at an angle
     pub fair: bool,
 }
 
@@ -356,7 +357,8 @@ pub(crate) fn close_loop_without_new_vertices(
 }
 
 /// Fill the loop at positions `p` (global ids `ids`): on the plane image, else on the
-/// circle; refined when `refine`, faired when `fair`. The fill, its image and the
+/// circle; refined when `refine`; the interior placed by the bi-Laplacian when
+/// `fair`, else by the harmonic map. The fill, its image and the
 /// fairing residual.
 fn fill_loop(
     p: &[DVec3],
@@ -388,11 +390,10 @@ fn fill_loop(
                 positions,
                 triangles: wound(&t.triangles),
             };
-            let residual = if fair {
-                fairing(&mut fill, ids, s, ring, false)
-            } else {
-                f64::NAN
-            };
+            // unfaired, the interior is the membrane (harmonic) surface on the loop:
+            // left on the plane, the triangles at a curved loop would stand steep
+            let residual = fairing(&mut fill, ids, s, ring, !fair);
+            let residual = if fair { residual } else { f64::NAN };
             if !folds(&fill, ids, s) {
                 return Some((fill, Projection::Plane, residual));
             }
@@ -840,8 +841,8 @@ mod tests {
         eprintln!("saddle: largest distance {dev:.5}");
         assert!(dev < 0.01, "{dev}");
         assert!(worst_dihedral(&filled, |k| k >= holed.n_faces()) > 0.9);
-        // unfaired, the fill is flat on its plane: further from the saddle
-        let (flat, _) = fill_holes(
+        // unfaired: the membrane on the loop, also without folds
+        let (flat, rep) = fill_holes(
             &holed,
             &FillOptions {
                 fair: false,
@@ -849,13 +850,8 @@ mod tests {
             },
         )
         .unwrap();
-        let flat_dev = flat.vertices()[holed.n_vertices()..]
-            .iter()
-            .map(|&p| {
-                (p[2] as f64 - (p[0] as f64).powi(2) / 2.0 + (p[1] as f64).powi(2) / 2.0).abs()
-            })
-            .fold(0.0, f64::max);
-        assert!(flat_dev > 2.0 * dev, "{flat_dev} vs {dev}");
+        assert!(rep.iter().any(|r| r.status == HoleStatus::Filled));
+        assert!(worst_dihedral(&flat, |k| k >= holed.n_faces()) > 0.5);
         // the edge limit: the hole has more than 8 edges
         let (_, rep) = fill_holes(
             &holed,
