@@ -310,7 +310,7 @@ fn fill_one(
     }
     let s = surround(vs, fs, vf, &l.vertices);
     let ring = |g: u32| dv(vs[g as usize]);
-    match fill_loop(&p, &l.vertices, &s, &ring, true, opts.fair) {
+    match fill_loop(&p, &l.vertices, &s, &ring, true, opts.fair, true) {
         Some((fill, projection, residual)) => {
             rep.status = HoleStatus::Filled;
             rep.projection = Some(projection);
@@ -347,7 +347,10 @@ pub(crate) fn close_loop_without_new_vertices(
     let p: Vec<DVec3> = l.iter().map(|&v| dv(vs[v as usize])).collect();
     let s = surround(vs, fs, vf, l);
     let ring = |g: u32| dv(vs[g as usize]);
-    let (fill, _, _) = fill_loop(&p, l, &s, &ring, false, false)?;
+    // (a dropout of a range patch is where the surface turns away from the sensor:
+    // the patch meets its fill steeply there by its own geometry; only folds within
+    // the fill, the fan's failure, refuse it)
+    let (fill, _, _) = fill_loop(&p, l, &s, &ring, false, false, false)?;
     Some(
         fill.triangles
             .iter()
@@ -367,6 +370,7 @@ fn fill_loop(
     ring: &dyn Fn(u32) -> DVec3,
     refine: bool,
     fair: bool,
+    rim: bool,
 ) -> Option<(Fill, Projection, f64)> {
     let n = p.len();
     let max_area = (refine && s.mean_edge > 0.0).then(|| 3f64.sqrt() / 4.0 * s.mean_edge.powi(2));
@@ -394,7 +398,7 @@ fn fill_loop(
             // left on the plane, the triangles at a curved loop would stand steep
             let residual = fairing(&mut fill, ids, s, ring, !fair);
             let residual = if fair { residual } else { f64::NAN };
-            if !folds(&fill, ids, s) {
+            if !folds(&fill, ids, s, rim) {
                 return Some((fill, Projection::Plane, residual));
             }
         }
@@ -423,7 +427,7 @@ fn fill_loop(
     // the harmonic map places the interior; fairing then bends it
     let residual = fairing(&mut fill, ids, s, ring, !fair);
     let residual = if fair { residual } else { f64::NAN };
-    (!folds(&fill, ids, s)).then_some((fill, Projection::Circle, residual))
+    (!folds(&fill, ids, s, rim)).then_some((fill, Projection::Circle, residual))
 }
 
 /// Counter-clockwise image triangles wound against the loop (the loop runs the way
@@ -435,8 +439,9 @@ fn wound(t: &[[u32; 3]]) -> Vec<[u32; 3]> {
 
 /// Whether the fill is not acceptable: a degenerate triangle, two edge-adjacent
 /// triangles (fill–fill, or fill–mesh across the loop) facing more than 90° apart,
-/// or a new edge between two loop vertices that the mesh already joins.
-fn folds(fill: &Fill, ids: &[u32], s: &Surround) -> bool {
+/// (only when `rim`), or a new edge between two loop vertices that the mesh already
+/// joins.
+fn folds(fill: &Fill, ids: &[u32], s: &Surround, rim: bool) -> bool {
     let n = ids.len() as u32;
     let pos = &fill.positions;
     let normals: Vec<DVec3> = fill
@@ -464,7 +469,7 @@ fn folds(fill: &Fill, ids: &[u32], s: &Surround) -> bool {
             if normals[k].dot(normals[o]) < 0.0 {
                 return true;
             }
-        } else if a < n && b < n {
+        } else if rim && a < n && b < n {
             // on the loop: the fill runs loop edge b → a against the mesh's a → b …
             if (a + 1) % n == b || a == (b + 1) % n {
                 let i = if (b + 1) % n == a { b } else { a };
