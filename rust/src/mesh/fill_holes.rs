@@ -129,7 +129,7 @@ const MAX_NEW_VERTICES: usize = 200_000;
 /// Errors: `max_diameter` not a positive number.
 pub fn fill_holes(mesh: &TriMesh, opts: &FillOptions) -> Result<(TriMesh, Vec<HoleReport>)> {
     if let Some(d) = opts.max_diameter {
-        if !(d > 0.0) || d.is_nan() {
+        if d.is_nan() || d <= 0.0 {
             return Err(Error::invalid(format!(
                 "max_diameter must be a positive length (or None for any), got {d}"
             )));
@@ -300,7 +300,9 @@ fn fill_one(
     };
     rep.diameter = diameter(&p);
     if opts.max_edges.is_some_and(|m| n > m)
-        || opts.max_diameter.is_some_and(|d| !(rep.diameter <= d))
+        || opts
+            .max_diameter
+            .is_some_and(|d| rep.diameter.is_nan() || rep.diameter > d)
     {
         rep.status = HoleStatus::TooLarge;
         return (rep, None);
@@ -405,7 +407,7 @@ fn fill_loop(
     }
     // the circle of the loop's perimeter, vertices at their arc length
     let perimeter: f64 = (0..n).map(|i| p[i].distance(p[(i + 1) % n])).sum();
-    if !(perimeter > 0.0) {
+    if perimeter.is_nan() || perimeter <= 0.0 {
         return None;
     }
     let r = perimeter / std::f64::consts::TAU;
@@ -453,7 +455,10 @@ fn folds(fill: &Fill, ids: &[u32], s: &Surround, rim: bool) -> bool {
         })
         .collect();
     let tiny = 1e-12 * s.mean_edge.max(f64::MIN_POSITIVE).powi(2);
-    if normals.iter().any(|m| !(m.length() > tiny)) {
+    if normals
+        .iter()
+        .any(|m| m.length().is_nan() || m.length() <= tiny)
+    {
         return true;
     }
     let mut edge: HashMap<(u32, u32), usize> = HashMap::with_capacity(3 * normals.len());
@@ -479,13 +484,15 @@ fn folds(fill: &Fill, ids: &[u32], s: &Surround, rim: bool) -> bool {
             }
         }
         // … and a chord between loop vertices must be new to the mesh
-        if a < n && b < n && (a + 1) % n != b && (b + 1) % n != a {
-            if s.neighbours[a as usize]
+        if a < n
+            && b < n
+            && (a + 1) % n != b
+            && (b + 1) % n != a
+            && s.neighbours[a as usize]
                 .binary_search(&ids[b as usize])
                 .is_ok()
-            {
-                return true;
-            }
+        {
+            return true;
         }
     }
     false
