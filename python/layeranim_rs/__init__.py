@@ -21,6 +21,7 @@ from layeranim_rs._core import (
     TriMesh,
     __version__,
     euler_to_quat,
+    fill_holes,
     quat_to_euler,
     two_bone_ik,
 )
@@ -52,6 +53,7 @@ __all__ = [
     "auto_skeleton",
     "decimate",
     "euler_to_quat",
+    "fill_holes",
     "fuse",
     "humanoid_map",
     "load_binding",

@@ -128,6 +128,12 @@ class Fusion:
 
 def winding_numbers(mesh: TriMesh, points: npt.NDArray[Any]) -> npt.NDArray[np.float64]: ...
 def reeb_graph(mesh: TriMesh, band: float, source: int | None = None) -> dict[str, Any]: ...
+def fill_holes(
+    mesh: TriMesh,
+    max_edges: int | None = None,
+    max_diameter: float | None = None,
+    fair: bool = True,
+) -> tuple[TriMesh, dict[str, Any]]: ...
 def decimate_mesh(
     mesh: TriMesh,
     target_faces: int | None = None,

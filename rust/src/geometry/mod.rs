@@ -7,3 +7,4 @@ pub mod range_grid;
 pub mod ray_triangle;
 pub mod sphere_fit;
 pub mod winding;
+pub mod triangulate;

@@ -1,4 +1,4 @@
-//! Small holes of a mesh: boundary loops short enough to close with a fan.
+//! Small holes of a mesh: boundary loops short enough to close over their own vertices.
 //!
 //! Based on: beyond the paper. A range scan or a sensor patch has dropouts (missing
 //! samples, triangles dropped for a stretched edge) that leave holes a few samples
@@ -10,20 +10,26 @@
 
 use rayon::prelude::*;
 
+use super::fill_holes::close_loop_without_new_vertices;
 use super::topology::boundary_walks;
 use super::{face_components, VertexFaces};
 use crate::math::dv;
 
-/// Loops of more boundary edges than this are never closed (a fan over a long loop
-/// would be a poor surface).
+/// Loops of more boundary edges than this are never closed (without new vertices a
+/// long loop's triangulation would be a poor surface).
 pub const MAX_HOLE_EDGES: usize = 16;
 
 /// The triangles that close the holes of `faces` (over `vertices`) whose boundary
 /// loop has 3 to [`MAX_HOLE_EDGES`] distinct vertices and a perimeter of at most
 /// `max_perimeter`, shorter than the longest loop of its piece (that one is the
-/// piece's rim): each loop fanned from its first vertex, wound against the loop (so
-/// like the faces around it), loops in the order of their least boundary edge
-/// (deterministic). `vf` is the vertex→corner table of `faces`.
+/// piece's rim): each loop triangulated over its own vertices by the constrained
+/// Delaunay triangulation of its projection (see [`super::fill_holes`]: the plane of
+/// its vector area, else the circle by arc length), wound against the loop (so like
+/// the faces around it), loops in the order of their least boundary edge
+/// (deterministic). A loop whose triangulation would fold (two adjacent triangles
+/// facing more than 90° apart, in the fill or across the loop) is left open, where a
+/// fan from its first vertex folded over any non-convex or non-planar loop.
+/// `vf` is the vertex→corner table of `faces`.
 ///
 /// A boundary edge is a directed face edge `a → b` with no face edge `b → a`; an
 /// edge used by several faces in one direction, or by more than two faces, is not
@@ -38,11 +44,71 @@ pub fn small_hole_fills(
         return Vec::new();
     }
     let next = |c: u32| faces[c as usize / 3][(c as usize % 3 + 1) % 3];
+    let edges = boundary_edges(faces, vf);
+    // every closed boundary walk is a loop, kept (its vertices only when it could be
+    // closed) with its perimeter and the face along its first edge
+    let mut loops: Vec<(u32, f64, Option<Vec<u32>>)> = Vec::new();
+    boundary_walks(&edges, |chain, closed, first| {
+        let (start, to) = edges[first];
+        let c = vf.corners(start as usize).iter().find(|&&c| next(c) == to);
+        let (true, Some(&c)) = (closed, c) else {
+            return; // an open walk (through a non-manifold place)
+        };
+        let n = chain.len();
+        let perimeter: f64 = (0..n)
+            .map(|i| {
+                let (p, q) = (chain[i] as usize, chain[(i + 1) % n] as usize);
+                (dv(vertices[q]) - dv(vertices[p])).length()
+            })
+            .sum();
+        // short enough to close, and not pinched (no vertex twice)
+        let simple = || {
+            let mut sorted = chain.to_vec();
+            sorted.sort_unstable();
+            sorted.windows(2).all(|w| w[0] != w[1])
+        };
+        let keep = ((3..=MAX_HOLE_EDGES).contains(&n) && simple()).then(|| chain.to_vec());
+        loops.push((c / 3, perimeter, keep)); // (face, …): its piece below
+    });
+    if !loops.iter().any(|l| l.2.is_some() && l.1 <= max_perimeter) {
+        return Vec::new();
+    }
+    // the longest loop of each piece is its rim (a lone triangle's three edges, a
+    // patch's outline): never closed
+    let (_, piece) = face_components(vf.n_vertices(), faces);
+    let loops: Vec<(u32, f64, Option<Vec<u32>>)> = loops
+        .into_iter()
+        .map(|(f, per, chain)| (piece[f as usize], per, chain))
+        .collect();
+    let mut rim = std::collections::HashMap::<u32, f64>::new();
+    for &(p, per, _) in &loops {
+        let r = rim.entry(p).or_insert(per);
+        *r = r.max(per);
+    }
+    let mut fills = Vec::new();
+    for (p, per, chain) in loops {
+        let Some(chain) = chain else { continue };
+        if per > max_perimeter || per >= rim[&p] {
+            continue;
+        }
+        if let Some(t) = close_loop_without_new_vertices(vertices, faces, vf, &chain) {
+            fills.extend(t);
+        }
+    }
+    fills
+}
+
+/// The directed boundary edges `(a, b)` of `faces`, ascending: face edges `a → b`
+/// with no face edge `b → a`, used by exactly one face in that direction (an edge of
+/// several faces in one direction is not a boundary edge, so walks through
+/// non-manifold places stop). `vf`: the vertex→corner table of `faces`.
+pub(crate) fn boundary_edges(faces: &[[u32; 3]], vf: &VertexFaces) -> Vec<(u32, u32)> {
+    let next = |c: u32| faces[c as usize / 3][(c as usize % 3 + 1) % 3];
     let prev = |c: u32| faces[c as usize / 3][(c as usize % 3 + 2) % 3];
     // directed boundary edges (a, b), ascending: per vertex a, the next vertices b of
     // its corners that follow a in exactly one face and precede it in none (a face
     // with the edge b → a has a corner at a whose previous vertex is b)
-    let edges: Vec<(u32, u32)> = (0..vf.n_vertices())
+    (0..vf.n_vertices())
         .into_par_iter()
         .with_min_len(4096)
         .flat_map_iter(|a| {
@@ -94,56 +160,7 @@ pub fn small_hole_fills(
             e.sort_unstable();
             e
         })
-        .collect();
-    // every closed boundary walk is a loop, kept (its vertices only when it could be
-    // closed) with its perimeter and the face along its first edge
-    let mut loops: Vec<(u32, f64, Option<Vec<u32>>)> = Vec::new();
-    boundary_walks(&edges, |chain, closed, first| {
-        let (start, to) = edges[first];
-        let c = vf.corners(start as usize).iter().find(|&&c| next(c) == to);
-        let (true, Some(&c)) = (closed, c) else {
-            return; // an open walk (through a non-manifold place)
-        };
-        let n = chain.len();
-        let perimeter: f64 = (0..n)
-            .map(|i| {
-                let (p, q) = (chain[i] as usize, chain[(i + 1) % n] as usize);
-                (dv(vertices[q]) - dv(vertices[p])).length()
-            })
-            .sum();
-        // short enough to close, and not pinched (no vertex twice)
-        let simple = || {
-            let mut sorted = chain.to_vec();
-            sorted.sort_unstable();
-            sorted.windows(2).all(|w| w[0] != w[1])
-        };
-        let keep = ((3..=MAX_HOLE_EDGES).contains(&n) && simple()).then(|| chain.to_vec());
-        loops.push((c / 3, perimeter, keep)); // (face, …): its piece below
-    });
-    if !loops.iter().any(|l| l.2.is_some() && l.1 <= max_perimeter) {
-        return Vec::new();
-    }
-    // the longest loop of each piece is its rim (a lone triangle's three edges, a
-    // patch's outline): never closed
-    let (_, piece) = face_components(vf.n_vertices(), faces);
-    let loops: Vec<(u32, f64, Option<Vec<u32>>)> = loops
-        .into_iter()
-        .map(|(f, per, chain)| (piece[f as usize], per, chain))
-        .collect();
-    let mut rim = std::collections::HashMap::<u32, f64>::new();
-    for &(p, per, _) in &loops {
-        let r = rim.entry(p).or_insert(per);
-        *r = r.max(per);
-    }
-    let mut fills = Vec::new();
-    for (p, per, chain) in loops {
-        let Some(chain) = chain else { continue };
-        if per > max_perimeter || per >= rim[&p] {
-            continue;
-        }
-        fills.extend((1..chain.len() - 1).map(|i| [chain[0], chain[i + 1], chain[i]]));
-    }
-    fills
+        .collect()
 }
 
 #[cfg(test)]
@@ -228,5 +245,41 @@ mod tests {
             small_hole_fills(&v, &f, &vf, 1e9).is_empty(),
             "an 8-edge rim"
         );
+    }
+
+    #[test]
+    fn non_convex_and_non_planar_dropouts_close_without_folding() {
+        // U- and L-shaped dropouts (reflex corners: a fan from most of their vertices
+        // folds over the notch), on a flat and on a curved patch
+        let missing = [
+            (2, 2),
+            (3, 2),
+            (4, 2),
+            (2, 3),
+            (4, 3),
+            (8, 7),
+            (9, 7),
+            (8, 8),
+        ];
+        for bend in [0.0f32, 0.15] {
+            let (mut v, f) = grid(13, &missing);
+            for p in &mut v {
+                p[2] = bend * ((p[0] - 6.0).powi(2) - (p[1] - 6.0).powi(2)) / 6.0;
+            }
+            let vf = VertexFaces::new(v.len(), &f);
+            let fills = small_hole_fills(&v, &f, &vf, 1e9);
+            assert_eq!(fills.len(), (12 - 2) + (8 - 2), "bend {bend}");
+            let mut all = f.clone();
+            all.extend(&fills);
+            let t = Topology::new(v.len(), &all);
+            assert_eq!(t.boundary_loops.len(), 1, "only the rim is left");
+            assert_eq!(t.inconsistent_edges, 0);
+            assert!(t.non_manifold_edges.is_empty());
+            for tri in &fills {
+                let p = tri.map(|i| dv(v[i as usize]));
+                let n = (p[1] - p[0]).cross(p[2] - p[0]);
+                assert!(n.z > 0.1 * n.length(), "bend {bend}: {tri:?} folds");
+            }
+        }
     }
 }
