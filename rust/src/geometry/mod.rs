@@ -6,5 +6,5 @@ pub mod normal_volume;
 pub mod range_grid;
 pub mod ray_triangle;
 pub mod sphere_fit;
-pub mod winding;
 pub mod triangulate;
+pub mod winding;
