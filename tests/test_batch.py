@@ -198,7 +198,11 @@ def test_a_worker_killed_mid_run(workspace, tmp_path):
             killer_done = []
 
             def kill_one() -> None:
-                time.sleep(4.0)
+                # mid-run: once the first task is recorded (the builds come first, so
+                # most of the graph is still to run), whatever the machine's speed
+                deadline = time.monotonic() + 300
+                while not (out / "batch.json").exists() and time.monotonic() < deadline:
+                    time.sleep(0.05)
                 os.killpg(workers[0].pid, signal.SIGKILL)
                 killer_done.append(True)
 

@@ -160,7 +160,30 @@ mod tests {
     fn refinement_adds_interior_vertices_to_the_area_asked_for() {
         let poly = star();
         let t = triangulate_polygon(&poly, Some(0.01), 10_000).unwrap();
-        assert!(t.points.len() > 40, "{}", t.points.len());
+        let plain = triangulate_polygon(&poly, None, 0).unwrap();
+        // interior vertices are added and the largest triangle shrinks; spade's
+        // refinement never splits a polygon edge, so next to the star's sharp corners
+        // some triangles stay larger than asked (docs/holes.md)
+        assert!(t.points.len() > poly.len() + 10, "{}", t.points.len());
+        let largest = |t: &PolygonTriangulation| {
+            t.triangles
+                .iter()
+                .map(|&f| area2(&t.points, f))
+                .fold(0.0, f64::max)
+        };
+        assert!(largest(&t) <= largest(&plain));
+        // away from the corners the target is met: most triangles are no larger
+        let mut areas: Vec<f64> = t
+            .triangles
+            .iter()
+            .map(|&f| area2(&t.points, f) / 2.0)
+            .collect();
+        areas.sort_by(f64::total_cmp);
+        let median = areas[areas.len() / 2];
+        assert!(
+            median <= 0.01 * (1.0 + 1e-9),
+            "median triangle area {median}, {areas:?}"
+        );
         let sum: f64 = t.triangles.iter().map(|&f| area2(&t.points, f)).sum();
         assert!(
             (sum - poly_area2(&poly)).abs() < 1e-9,

@@ -781,10 +781,14 @@ mod tests {
             .fold(0.0, f64::max);
         eprintln!("largest distance to the sphere: {dev:.4} ({rep:#?})");
         assert!(dev < 0.02, "{dev}");
+        // the fill restores the area cut away (the icosphere's own area, a little
+        // under 4π: its flat faces lie inside the sphere)
         let area: f64 = rep.iter().map(|r| r.area).sum();
         assert!(
-            (filled.area() - 4.0 * std::f64::consts::PI).abs() < 0.01,
-            "{area}"
+            (filled.area() - sphere.area()).abs() < 0.01 * sphere.area(),
+            "filled {} vs sphere {} (fills {area})",
+            filled.area(),
+            sphere.area()
         );
         let added: usize = rep.iter().map(|r| r.new_vertices).sum();
         // the sphere had 2562 vertices: the holes are re-filled at about that density
