@@ -36,6 +36,7 @@ import numpy as np
 import numpy.typing as npt
 
 import layeranim_rs._core as core
+from layeranim_rs.retarget import _qmul
 
 __all__ = [
     "SkinFit",
@@ -113,19 +114,6 @@ def range_of_motion(skeleton: Any, count: int = 64, max_angle: float = 60.0, see
             rot[j] = _qmul(rot[j], dq)
         poses.append(core.Pose(rot, rest_root))
     return poses
-
-
-def _qmul(a: npt.NDArray[np.float64], b: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
-    ax, ay, az, aw = a
-    bx, by, bz, bw = b
-    return np.array(
-        [
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-            aw * bw - ax * bx - ay * by - az * bz,
-        ]
-    )
 
 
 def layered_frames(model: Any, poses: list[Any]) -> npt.NDArray[np.float32]:

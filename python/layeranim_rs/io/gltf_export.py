@@ -271,6 +271,29 @@ def export_glb(
     return GlbStats(path=out, frames=count, vertices=len(vmap), bytes=total)
 
 
+def new_document(mesh: TriMesh, tex: Texture | None, view: Any) -> dict[str, Any]:
+    """A glTF document with its asset header and the mesh's one material: the texture
+    (embedded through ``view(bytes) -> bufferView index``) as base colour, or grey."""
+    doc: dict[str, Any] = {
+        "asset": {"version": "2.0", "generator": f"layeranim {__version__}"},
+        "scene": 0,
+    }
+    material: dict[str, Any] = {
+        "name": mesh.material_name or "material",
+        "pbrMetallicRoughness": {"metallicFactor": 0.0, "roughnessFactor": 1.0},
+    }
+    if tex is not None:
+        image = view(tex.data)
+        doc["images"] = [{"bufferView": image, "mimeType": tex.mime, "name": tex.name}]
+        doc["samplers"] = [{"magFilter": 9729, "minFilter": 9987, "wrapS": 10497, "wrapT": 10497}]
+        doc["textures"] = [{"sampler": 0, "source": 0}]
+        material["pbrMetallicRoughness"]["baseColorTexture"] = {"index": 0, "texCoord": 0}
+    else:
+        material["pbrMetallicRoughness"]["baseColorFactor"] = [0.8, 0.8, 0.8, 1.0]
+    doc["materials"] = [material]
+    return doc
+
+
 def _build(
     buf: _Buffer,
     mesh: TriMesh,
@@ -302,23 +325,7 @@ def _build(
         base["TEXCOORD_0"] = buf.accessor(uv, "VEC2", _ARRAY_BUFFER)
     idx = buf.accessor(faces.reshape(-1), "SCALAR", _ELEMENT_ARRAY_BUFFER)
 
-    doc: dict[str, Any] = {
-        "asset": {"version": "2.0", "generator": f"layeranim {__version__}"},
-        "scene": 0,
-    }
-    material: dict[str, Any] = {
-        "name": mesh.material_name or "material",
-        "pbrMetallicRoughness": {"metallicFactor": 0.0, "roughnessFactor": 1.0},
-    }
-    if tex is not None:
-        image = buf.view(tex.data)
-        doc["images"] = [{"bufferView": image, "mimeType": tex.mime, "name": tex.name}]
-        doc["samplers"] = [{"magFilter": 9729, "minFilter": 9987, "wrapS": 10497, "wrapT": 10497}]
-        doc["textures"] = [{"sampler": 0, "source": 0}]
-        material["pbrMetallicRoughness"]["baseColorTexture"] = {"index": 0, "texCoord": 0}
-    else:
-        material["pbrMetallicRoughness"]["baseColorFactor"] = [0.8, 0.8, 0.8, 1.0]
-    doc["materials"] = [material]
+    doc = new_document(mesh, tex, buf.view)
 
     bar = tqdm(total=n_frames, disable=not show, unit="frame", desc="glb")
     count = 0

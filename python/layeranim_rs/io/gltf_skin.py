@@ -35,9 +35,9 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from layeranim_rs._core import TriMesh, __version__
+from layeranim_rs._core import TriMesh
 from layeranim_rs.io.atomic import atomic_open
-from layeranim_rs.io.gltf_export import GLB_LIMIT, split_seams
+from layeranim_rs.io.gltf_export import GLB_LIMIT, new_document, split_seams
 from layeranim_rs.io.texture import Texture, texture_of
 
 __all__ = ["export_skinned_glb", "save_skin"]
@@ -152,23 +152,7 @@ def export_skinned_glb(
         attrs["TEXCOORD_0"] = buf.accessor(uv, "VEC2", target=_ARRAY_BUFFER)
     idx = buf.accessor(faces.reshape(-1), "SCALAR", _UINT, _ELEMENT_ARRAY_BUFFER)
 
-    doc: dict[str, Any] = {
-        "asset": {"version": "2.0", "generator": f"layeranim {__version__}"},
-        "scene": 0,
-    }
-    material: dict[str, Any] = {
-        "name": mesh.material_name or "material",
-        "pbrMetallicRoughness": {"metallicFactor": 0.0, "roughnessFactor": 1.0},
-    }
-    if tex is not None:
-        image = buf.view(tex.data)
-        doc["images"] = [{"bufferView": image, "mimeType": tex.mime, "name": tex.name}]
-        doc["samplers"] = [{"magFilter": 9729, "minFilter": 9987, "wrapS": 10497, "wrapT": 10497}]
-        doc["textures"] = [{"sampler": 0, "source": 0}]
-        material["pbrMetallicRoughness"]["baseColorTexture"] = {"index": 0, "texCoord": 0}
-    else:
-        material["pbrMetallicRoughness"]["baseColorFactor"] = [0.8, 0.8, 0.8, 1.0]
-    doc["materials"] = [material]
+    doc = new_document(mesh, tex, buf.view)
     doc["meshes"] = [
         {"name": name, "primitives": [{"attributes": attrs, "indices": idx, "material": 0}]}
     ]
