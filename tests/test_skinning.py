@@ -348,3 +348,20 @@ def test_usd_skel_skins_as_the_fit_does(fitted, biped, walk, tmp_path):
     validation = pytest.importorskip("pxr.UsdValidation")
     ctx = validation.ValidationContext(validation.ValidationRegistry().GetOrLoadAllValidators())
     assert [e.GetName() for e in ctx.Validate(stage)] == []
+
+
+def test_cli_skin_to_usd_without_usd_core_refuses_before_fitting(tmp_path):
+    """Without usd-core a .usda skin is one line and exit 1, before the minutes of
+    fitting (the bundle is not even read)."""
+    code = (
+        "import sys; sys.modules['pxr'] = None\n"
+        "from layeranim_rs.cli import main\n"
+        f"sys.exit(main(['skin', {str(tmp_path / 'no.lam')!r}, '-o', "
+        f"{str(tmp_path / 'x.usda')!r}]))"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
+    assert r.returncode == 1
+    assert r.stderr.strip().splitlines() == [
+        "layeranim skin: error: USD export needs the optional usd-core package: pip install "
+        "usd-core"
+    ]

@@ -85,7 +85,11 @@ def run(args: argparse.Namespace) -> int:
     from layeranim_rs.pipeline.layered import from_bundle
 
     out = Path(args.output)
-    registry.find("skin", out, "save")  # an unknown suffix is refused before any work
+    fmt = registry.find("skin", out, "save")  # an unknown suffix is refused before any work
+    if fmt.name == "usd":
+        from layeranim_rs.io.usd_export import _pxr
+
+        _pxr()  # without usd-core: one line now, not after the fit
     if not 1 <= args.influences <= 4:
         raise ValueError(
             f"--influences must be 1..4 (what glTF's JOINTS_0 holds), got {args.influences}"
