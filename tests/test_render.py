@@ -128,15 +128,19 @@ def test_fig9_bunny_on_a_cube_shows_twelve_colours(shared_data):
     binding = la.SurfaceBinding.bind(bunny, cube_around(bunny.vertices))
     labels = binding.faces.astype(np.int64)
     assert set(labels.tolist()) == set(range(12))
-    colors = R.control_triangle_colors(bunny, labels)
-    palette = {tuple(x) for x in R.label_colors(np.arange(12))}
+    # the core's fig. 9 colouring (one rule for `map`, the demo and the viewer): a
+    # face all of whose vertices map to one control triangle takes its colour, a face
+    # across two is black
+    colors = binding.face_colours(bunny)
+    black = (0, 0, 0)
+    palette = {tuple(int(v) for v in x) for x in colors}
     seen: set[tuple[int, ...]] = set()
     for view in ("front", "back", "left", "right", "top", "bottom"):
         img = R.render_image(bunny, view=view, size=(160, 160), colors=colors, supersample=1)
         px = {tuple(p) for p in img[..., :3].reshape(-1, 3)} - {R.BACKGROUND[:3]}
         assert px <= palette, "an unlit label picture holds only label colours"
         seen |= px
-    assert len(seen) == 12
+    assert len(seen - {black}) == 12
 
 
 def test_contact_sheet_layout_and_labels():

@@ -31,7 +31,6 @@ __all__ = [
     "NAMED_VIEWS",
     "component_colors",
     "contact_sheet",
-    "control_triangle_colors",
     "face_labels_from_vertex_labels",
     "fit_camera",
     "label_colors",
@@ -174,17 +173,6 @@ def face_labels_from_vertex_labels(faces: npt.ArrayLike, labels: npt.ArrayLike) 
     lab = np.asarray(labels)
     a, b, c = lab[f[:, 0]], lab[f[:, 1]], lab[f[:, 2]]
     return np.where((b == c) & (a != b), b, a)
-
-
-def control_triangle_colors(high_res: TriMesh, vertex_triangle: npt.ArrayLike) -> U8:
-    """Paper fig. 9: per-face colours of the high-res mesh from the control triangle
-    each of its vertices maps to (``(n,)`` ints, −1 = unmapped → black)."""
-    lab = np.asarray(vertex_triangle)
-    if lab.shape != (high_res.n_vertices,):
-        raise ValueError(
-            f"vertex_triangle must have shape ({high_res.n_vertices},); got {lab.shape}"
-        )
-    return label_colors(face_labels_from_vertex_labels(high_res.faces, lab))
 
 
 def segment_colors(control: TriMesh, vertex_segment: npt.ArrayLike) -> U8:

@@ -52,7 +52,7 @@ def _run_demo(out: Path, log: Callable[[str], None], fps: float) -> dict[str, An
     from layeranim_rs.pipeline.animate import export_animation
     from layeranim_rs.pipeline.layered import build, to_bundle
     from layeranim_rs.pipeline.library import demo_subject
-    from layeranim_rs.render import control_triangle_colors, render_frames, render_mesh, save_png
+    from layeranim_rs.render import render_frames, render_mesh, save_png
     from layeranim_rs.sensor.link import Recording
     from layeranim_rs.sensor.patches import sweep_patches
     from layeranim_rs.sensor.simulator import simulate, write_recording
@@ -140,7 +140,7 @@ def _run_demo(out: Path, log: Callable[[str], None], fps: float) -> dict[str, An
             columns=8,
         )
         save_png(sheet, out / "walk.png")
-        fig9 = control_triangle_colors(model.highres, model.surface_binding.faces)
+        fig9 = model.surface_binding.face_colours(model.highres)
         render_mesh(model.highres, out / "mapping.png", view="front", size=(480, 640), colors=fig9)
     total = sum(timings.values())
     summary.update(
@@ -298,7 +298,7 @@ def run_quadruped_demo(
     from layeranim_rs.pipeline.bundle import save_bundle
     from layeranim_rs.pipeline.layered import build, to_bundle
     from layeranim_rs.pipeline.library import animal_subject
-    from layeranim_rs.render import control_triangle_colors, render_frames, render_mesh, save_png
+    from layeranim_rs.render import render_frames, render_mesh, save_png
     from layeranim_rs.sensor.patches import sweep_patches
     from layeranim_rs.sensor.simulator import simulate
 
@@ -382,7 +382,7 @@ def run_quadruped_demo(
             columns=4,
         )
         save_png(sheet, out / "trot.png")
-        colours = control_triangle_colors(model.highres, model.surface_binding.faces)
+        colours = model.surface_binding.face_colours(model.highres)
         render_mesh(
             model.highres, out / "mapping.png", view="front", size=(640, 480), colors=colours
         )
