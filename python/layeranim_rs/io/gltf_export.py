@@ -251,24 +251,39 @@ def export_glb(
             buf, mesh, it, n_frames, vmap, uvmap, faces, tex, fps, mode, interpolation,
             normals, name, max_frames, sparse_weights, show,
         )  # fmt: skip
-        doc["buffers"] = [{"byteLength": buf.size}]
-        doc["bufferViews"] = buf.views
-        doc["accessors"] = buf.accessors
-        js = json.dumps(doc, separators=(",", ":"), allow_nan=False).encode()
-        js += b" " * ((-len(js)) % 4)
-        bin_len = buf.size + (-buf.size) % 4
-        total = 12 + 8 + len(js) + 8 + bin_len
-        if total > GLB_LIMIT:
-            raise ValueError(f"the .glb would be {total} bytes, over the GLB limit")
+        head, tail, total = glb_container(doc, buf.views, buf.accessors, buf.size)
         tmp.seek(0)
         with atomic_open(out) as f:
-            f.write(struct.pack("<4sII", b"glTF", 2, total))
-            f.write(struct.pack("<I4s", len(js), b"JSON"))
-            f.write(js)
-            f.write(struct.pack("<I4s", bin_len, b"BIN\0"))
+            f.write(head)
             shutil.copyfileobj(tmp, f, 1 << 20)
-            f.write(b"\0" * (bin_len - buf.size))
+            f.write(tail)
     return GlbStats(path=out, frames=count, vertices=len(vmap), bytes=total)
+
+
+def glb_container(
+    doc: dict[str, Any], views: list[Any], accessors: list[Any], bin_size: int
+) -> tuple[bytes, bytes, int]:
+    """The GLB framing around a BIN chunk of ``bin_size`` bytes: ``(head, tail,
+    total)``, where ``head`` is the 12-byte header, the JSON chunk (``doc`` with its
+    buffer, views and accessors, space-padded) and the BIN chunk header, and ``tail``
+    the zeros that pad BIN to 4 bytes. Write head, the BIN bytes, tail. ValueError
+    past the GLB length limit."""
+    doc["buffers"] = [{"byteLength": bin_size}]
+    doc["bufferViews"] = views
+    doc["accessors"] = accessors
+    js = json.dumps(doc, separators=(",", ":"), allow_nan=False).encode()
+    js += b" " * ((-len(js)) % 4)
+    bin_len = bin_size + (-bin_size) % 4
+    total = 12 + 8 + len(js) + 8 + bin_len
+    if total > GLB_LIMIT:
+        raise ValueError(f"the .glb would be {total} bytes, over the GLB limit")
+    head = (
+        struct.pack("<4sII", b"glTF", 2, total)
+        + struct.pack("<I4s", len(js), b"JSON")
+        + js
+        + struct.pack("<I4s", bin_len, b"BIN\0")
+    )
+    return head, b"\0" * (bin_len - bin_size), total
 
 
 def new_document(mesh: TriMesh, tex: Texture | None, view: Any) -> dict[str, Any]:

@@ -26,9 +26,7 @@ morph-target glb stores every vertex of every frame.
 
 from __future__ import annotations
 
-import json
 import os
-import struct
 from pathlib import Path
 from typing import Any
 
@@ -37,7 +35,7 @@ import numpy.typing as npt
 
 from layeranim_rs._core import TriMesh
 from layeranim_rs.io.atomic import atomic_open
-from layeranim_rs.io.gltf_export import GLB_LIMIT, new_document, split_seams
+from layeranim_rs.io.gltf_export import glb_container, new_document, split_seams
 from layeranim_rs.io.texture import Texture, texture_of
 
 __all__ = ["export_skinned_glb", "save_skin"]
@@ -201,23 +199,12 @@ def export_skinned_glb(
         doc["animations"] = animations
     doc["extras"] = {"skinned": True, "clips": [label for label, _ in motions]}
 
-    doc["buffers"] = [{"byteLength": buf.size}]
-    doc["bufferViews"] = buf.views
-    doc["accessors"] = buf.accessors
-    js = json.dumps(doc, separators=(",", ":"), allow_nan=False).encode()
-    js += b" " * ((-len(js)) % 4)
-    bin_len = buf.size + (-buf.size) % 4
-    total = 12 + 8 + len(js) + 8 + bin_len
-    if total > GLB_LIMIT:
-        raise ValueError(f"the skinned .glb would be {total} bytes, over the GLB limit")
+    head, tail, total = glb_container(doc, buf.views, buf.accessors, buf.size)
     with atomic_open(Path(path)) as f:
-        f.write(struct.pack("<4sII", b"glTF", 2, total))
-        f.write(struct.pack("<I4s", len(js), b"JSON"))
-        f.write(js)
-        f.write(struct.pack("<I4s", bin_len, b"BIN\0"))
+        f.write(head)
         for part in buf.parts:
             f.write(part)
-        f.write(b"\0" * (bin_len - buf.size))
+        f.write(tail)
     return total
 
 
