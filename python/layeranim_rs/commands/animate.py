@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from layeranim_rs.commands import add_retarget_options
 from layeranim_rs.io.registry import formats
 
 
@@ -49,17 +50,7 @@ def register(sub: Any) -> None:
         action="store_true",
         help="export the control model instead of the high-res mesh",
     )
-    p.add_argument(
-        "--map",
-        metavar="JSON",
-        help="joint map for retargeting: {canonical bone: clip joint} (VRM names, see "
-        "`layeranim motion map`) or {model joint: clip joint}; default: found automatically",
-    )
-    p.add_argument(
-        "--lock-feet",
-        action="store_true",
-        help="pin the ankles with two-bone IK while the clip's feet are planted",
-    )
+    add_retarget_options(p)
     p.set_defaults(run=run)
 
 

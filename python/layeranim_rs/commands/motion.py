@@ -7,6 +7,7 @@ import argparse
 import json
 from typing import Any
 
+from layeranim_rs.commands import add_retarget_options
 from layeranim_rs.io import gltf, load_skeleton
 from layeranim_rs.io.registry import find
 from layeranim_rs.motion import load_motion, resolve_scale, save_motion
@@ -38,18 +39,8 @@ def register(sub: Any) -> None:
     r.add_argument("clip", metavar="CLIP")
     r.add_argument("--to", required=True, metavar="SKELETON", help="target skeleton file")
     r.add_argument("-o", "--output", required=True, metavar="OUT", help=".bvh or .json")
-    r.add_argument(
-        "--map",
-        metavar="JSON",
-        help="joint map: {canonical bone: clip joint} (VRM humanoid names such as "
-        '"leftUpperLeg"; the rest found automatically) or {target joint: source joint}',
-    )
     r.add_argument("--root-scale", type=float, help="default: ratio of leg lengths")
-    r.add_argument(
-        "--lock-feet",
-        action="store_true",
-        help="pin the ankles with two-bone IK while the clip's feet are planted",
-    )
+    add_retarget_options(r)
     r.add_argument("--scale", default="1", help="length scale of the clip on reading")
     r.add_argument("--target-scale", default="1", help="length scale of the target")
     c = s.add_parser("convert", help="convert a clip (.bvh ⇄ .json), optionally resampled")

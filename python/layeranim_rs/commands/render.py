@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from layeranim_rs.commands import add_retarget_options
 from layeranim_rs.io.registry import suffixes
 from layeranim_rs.render import (
     BACKGROUND,
@@ -80,17 +81,7 @@ def register(sub: Any) -> None:
     )
     p.add_argument("--supersample", type=int, default=2, help="anti-aliasing samples per axis")
     p.add_argument("--background", default=None, help="background colour #rrggbb[aa]")
-    p.add_argument(
-        "--map",
-        metavar="JSON",
-        help="joint map for retargeting onto a .lam model: {canonical bone: clip joint} "
-        "(VRM names, see `layeranim motion map`) or {model joint: clip joint}",
-    )
-    p.add_argument(
-        "--lock-feet",
-        action="store_true",
-        help="pin the ankles with two-bone IK while the clip's feet are planted",
-    )
+    add_retarget_options(p)
     p.set_defaults(run=run)
 
 

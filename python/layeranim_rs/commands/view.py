@@ -9,6 +9,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+from layeranim_rs.commands import add_retarget_options
 from layeranim_rs.io import load_mesh
 from layeranim_rs.motion import resolve_scale
 
@@ -50,17 +51,7 @@ def register(sub: Any) -> None:
     p.add_argument("--port", type=int, default=0, help="port (default: a free one)")
     p.add_argument("--size", default="480x480", help="WIDTHxHEIGHT of the server's still pictures")
     p.add_argument("--no-browser", action="store_true", help="print the URL only")
-    p.add_argument(
-        "--map",
-        metavar="JSON",
-        help="joint map for retargeting onto a .lam model: {canonical bone: clip joint} "
-        "(VRM names, see `layeranim motion map`) or {model joint: clip joint}",
-    )
-    p.add_argument(
-        "--lock-feet",
-        action="store_true",
-        help="pin the ankles with two-bone IK while the clip's feet are planted",
-    )
+    add_retarget_options(p)
     p.set_defaults(run=run)
 
 
