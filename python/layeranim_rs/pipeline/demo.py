@@ -52,7 +52,6 @@ def _run_demo(out: Path, log: Callable[[str], None], fps: float) -> dict[str, An
     from layeranim_rs.pipeline.animate import export_animation
     from layeranim_rs.pipeline.layered import build, to_bundle
     from layeranim_rs.pipeline.library import demo_subject
-    from layeranim_rs.render import render_frames, render_mesh, save_png
     from layeranim_rs.sensor.link import Recording
     from layeranim_rs.sensor.patches import sweep_patches
     from layeranim_rs.sensor.simulator import simulate, write_recording
@@ -123,25 +122,9 @@ def _run_demo(out: Path, log: Callable[[str], None], fps: float) -> dict[str, An
     with step("10. pictures"):
         k = max(1, len(frames) // 8)
         sheet_range = range(frames.start, frames.stop, frames.step * k)[:8]
-        verts, joints = [], []
-        for f, _c, h in model.animate(motion, sheet_range):
-            j = model.skeleton.fk(motion.pose(f))[0]
-            walk = np.array([j[0, 0], 0.0, j[0, 2]])  # draw the walk in place
-            verts.append(h - walk)
-            joints.append(j - walk)
-        sheet = render_frames(
-            model.highres,
-            verts,
-            joints,
-            model.skeleton,
-            labels=[f"frame {f}" for f in sheet_range],
-            view="side",
-            size=(240, 360),
-            columns=8,
-        )
-        save_png(sheet, out / "walk.png")
-        fig9 = model.surface_binding.face_colours(model.highres)
-        render_mesh(model.highres, out / "mapping.png", view="front", size=(480, 640), colors=fig9)
+        # draw the walk in place: the root's ground-plane travel taken out
+        _pictures(model, motion, sheet_range, out / "walk.png", lambda j: [j[0, 0], 0.0, j[0, 2]],
+                  view="side", size=(240, 360), columns=8, mapping_size=(480, 640))  # fmt: skip
     total = sum(timings.values())
     summary.update(
         timings=timings,
@@ -298,7 +281,7 @@ def run_quadruped_demo(
     from layeranim_rs.pipeline.bundle import save_bundle
     from layeranim_rs.pipeline.layered import build, to_bundle
     from layeranim_rs.pipeline.library import animal_subject
-    from layeranim_rs.render import render_frames, render_mesh, save_png
+    from layeranim_rs.render import render_mesh
     from layeranim_rs.sensor.patches import sweep_patches
     from layeranim_rs.sensor.simulator import simulate
 
@@ -365,27 +348,10 @@ def run_quadruped_demo(
     log(f"     worst high-res edge stretch {worst:.3f}×, NaN: {nan}")
     with step("7. pictures"):
         sheet_range = range(0, motion.frames, max(1, motion.frames // 8))[:8]
-        verts, joints = [], []
-        for f, _c, h in model.animate(motion, sheet_range):
-            j = model.skeleton.fk(motion.pose(f))[0]
-            shift = np.array([j[0, 0] - model.skeleton.rest_positions()[0, 0], 0.0, 0.0])
-            verts.append(h - shift)
-            joints.append(j - shift)
-        sheet = render_frames(
-            model.highres,
-            verts,
-            joints,
-            model.skeleton,
-            labels=[f"frame {f}" for f in sheet_range],
-            view="front",
-            size=(320, 240),
-            columns=4,
-        )
-        save_png(sheet, out / "trot.png")
-        colours = model.surface_binding.face_colours(model.highres)
-        render_mesh(
-            model.highres, out / "mapping.png", view="front", size=(640, 480), colors=colours
-        )
+        x0 = model.skeleton.rest_positions()[0, 0]
+        # the trot in place along x (the animal walks along x)
+        _pictures(model, motion, sheet_range, out / "trot.png", lambda j: [j[0, 0] - x0, 0.0, 0.0],
+                  view="front", size=(320, 240), columns=4, mapping_size=(640, 480))  # fmt: skip
         render_mesh(
             model.control,
             out / "control.png",
@@ -419,3 +385,35 @@ def run_quadruped_demo(
     for k, v in summary["outputs"].items():
         log(f"  {k:<32s} {', '.join(v) if isinstance(v, list) else v}")
     return summary
+
+
+def _pictures(
+    model: Any,
+    motion: Any,
+    frames: range,
+    sheet: Path,
+    shift: Any,
+    view: str,
+    size: tuple[int, int],
+    columns: int,
+    mapping_size: tuple[int, int],
+) -> None:
+    """The demo's contact sheet of ``frames`` (each frame moved back by ``shift(joint
+    positions)``, so the figure stays in view) and ``mapping.png`` beside it, the
+    paper's fig. 9 in the core's colouring."""
+    from layeranim_rs.render import render_frames, render_mesh, save_png
+
+    verts, joints = [], []
+    for f, _c, h in model.animate(motion, frames):
+        j = model.skeleton.fk(motion.pose(f))[0]
+        d = np.asarray(shift(j), dtype=np.float64)
+        verts.append(h - d)
+        joints.append(j - d)
+    picture = render_frames(
+        model.highres, verts, joints, model.skeleton, labels=[f"frame {f}" for f in frames],
+        view=view, size=size, columns=columns,
+    )  # fmt: skip
+    save_png(picture, sheet)
+    colours = model.surface_binding.face_colours(model.highres)
+    render_mesh(model.highres, sheet.parent / "mapping.png", view="front", size=mapping_size,
+                colors=colours)  # fmt: skip
